@@ -1,0 +1,55 @@
+"""The ``dexnoma`` command line: one module per command, wiring only.
+
+Each command module exposes ``register(subparsers)`` which adds its sub-parser and sets
+``func`` (a callable ``(args) -> int``) as the parser default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+from dexnoma import __version__
+from dexnoma.errors import DexnomaError
+
+_COMMAND_MODULES = ("dexnoma.cli.objects",)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    import importlib
+
+    parser = argparse.ArgumentParser(
+        prog="dexnoma",
+        description="Geometry-aware pre-contact hand poses for dexterous pushing, pulling "
+        "and grasping.",
+    )
+    parser.add_argument("--version", action="version", version=f"dexnoma {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in _COMMAND_MODULES:
+        importlib.import_module(name).register(subparsers)
+    return parser
+
+
+def print_json(summary: dict[str, Any]) -> None:
+    """Print one machine-readable summary line on stdout (the ``--json`` contract)."""
+    sys.stdout.write(json.dumps(summary, sort_keys=True) + "\n")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "func", None) is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except DexnomaError as exc:
+        sys.stderr.write(f"dexnoma: error: {exc}\n")
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
