@@ -1,0 +1,1 @@
+"""Rotations, rigid transforms and point operations, in torch only."""

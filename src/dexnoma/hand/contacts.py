@@ -1,0 +1,116 @@
+"""Contact candidates (paper Table II) and hand surface points, in link frames.
+
+Allegro, per Table II: 96 per fingertip uniform on the tip hemisphere, 16 per non-tip
+finger link (the paper's links 1, 2, 3, 5, 6, 7, 9, 10, 11, 14, 15) uniform on the link's
+collision surface, 128 on the palm surface. Every candidate has an outward unit normal.
+Deterministic given a seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from dexnoma.hand.geoms import CAPSULE, SPHERE, CollisionGeom, sample_surface, sample_tip_hemisphere
+from dexnoma.hand.spec import HandSpec
+
+REGION_TIP, REGION_LINK, REGION_PALM = 0, 1, 2
+REGION_NAMES = ("tip", "link", "palm")
+
+
+@dataclass(frozen=True)
+class ContactCandidates:
+    """``C`` candidates: ``points (C, 3)`` and ``normals (C, 3)`` in their link frames,
+    ``link (C,)`` link index, ``region (C,)`` one of ``REGION_TIP/LINK/PALM``."""
+
+    points: Tensor
+    normals: Tensor
+    link: Tensor
+    region: Tensor
+    link_names: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    def per_link(self) -> dict[str, tuple[Tensor, Tensor]]:
+        """``{link name: (points (n, 3), normals (n, 3))}`` for links that carry candidates."""
+        out = {}
+        for i in torch.unique(self.link).tolist():
+            sel = self.link == i
+            out[self.link_names[i]] = (self.points[sel], self.normals[sel])
+        return out
+
+    def to(self, dtype=None, device=None) -> ContactCandidates:
+        return ContactCandidates(self.points.to(dtype=dtype, device=device),
+                                 self.normals.to(dtype=dtype, device=device),
+                                 self.link.to(device), self.region.to(device), self.link_names)
+
+
+def _geoms_of(geoms: list[CollisionGeom], link: int) -> list[CollisionGeom]:
+    found = [g for g in geoms if g.link == link]
+    if not found:
+        raise ValueError(f"link {link} has no collision geoms")
+    return found
+
+
+def sample_contact_candidates(spec: HandSpec, link_names: tuple[str, ...],
+                              geoms: list[CollisionGeom], seed: int = 0) -> ContactCandidates:
+    """Sample the candidates for ``spec`` (tips, finger links, palm, in that order)."""
+    rng = np.random.default_rng(seed)
+    pts, nrm, links, regions = [], [], [], []
+
+    def add(p: np.ndarray, n: np.ndarray, link: int, region: int) -> None:
+        pts.append(p)
+        nrm.append(n)
+        links.append(np.full(len(p), link))
+        regions.append(np.full(len(p), region))
+
+    for name in spec.tip_bodies:
+        link = link_names.index(name)
+        tip_geoms = _geoms_of(geoms, link)
+        if spec.tip_mode == "hemisphere":
+            round_geoms = [g for g in tip_geoms if g.kind in (CAPSULE, SPHERE)]
+            if len(round_geoms) != 1:
+                raise ValueError(f"{name}: hemisphere tips need exactly one capsule/sphere geom")
+            p, n = sample_tip_hemisphere(round_geoms[0], spec.num_tip_candidates, rng)
+        else:
+            p, n, _ = sample_surface(tip_geoms, spec.num_tip_candidates, rng)
+        add(p, n, link, REGION_TIP)
+    for name in spec.finger_link_bodies:
+        link = link_names.index(name)
+        p, n, _ = sample_surface(_geoms_of(geoms, link), spec.num_link_candidates, rng)
+        add(p, n, link, REGION_LINK)
+    palm = link_names.index(spec.palm_body)
+    p, n, _ = sample_surface(_geoms_of(geoms, palm), spec.num_palm_candidates, rng)
+    add(p, n, palm, REGION_PALM)
+    return ContactCandidates(
+        points=torch.as_tensor(np.concatenate(pts)),
+        normals=torch.as_tensor(np.concatenate(nrm)),
+        link=torch.as_tensor(np.concatenate(links)),
+        region=torch.as_tensor(np.concatenate(regions)),
+        link_names=link_names,
+    )
+
+
+@dataclass(frozen=True)
+class SurfacePoints:
+    """Area-uniform points on all collision geoms: ``points (P, 3)``, ``normals (P, 3)`` in
+    link frames, ``link (P,)``. Used for hand→object and hand→table penetration."""
+
+    points: Tensor
+    normals: Tensor
+    link: Tensor
+
+    def to(self, dtype=None, device=None) -> SurfacePoints:
+        return SurfacePoints(self.points.to(dtype=dtype, device=device),
+                             self.normals.to(dtype=dtype, device=device), self.link.to(device))
+
+
+def sample_hand_surface(geoms: list[CollisionGeom], n: int, seed: int = 0) -> SurfacePoints:
+    """``n`` points area-uniform over the whole hand's collision surface."""
+    p, nrm, which = sample_surface(geoms, n, np.random.default_rng(seed))
+    link = np.array([geoms[k].link for k in which])
+    return SurfacePoints(torch.as_tensor(p), torch.as_tensor(nrm), torch.as_tensor(link))

@@ -1,0 +1,278 @@
+"""The hand's collision primitives: extraction from the MjModel, surface sampling, and
+analytic signed distance (positive outside, negative inside, metres).
+
+Supported MuJoCo geom types: box, capsule, sphere, cylinder, mesh. Mesh surfaces are
+sampled on their triangles; for signed distance a mesh geom is approximated by its local
+axis-aligned bounding box (the only mesh collision geoms in the supported hands are the
+small LEAP/Shadow fingertips).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+BOX, CAPSULE, SPHERE, CYLINDER, MESH = "box", "capsule", "sphere", "cylinder", "mesh"
+
+
+@dataclass(frozen=True)
+class CollisionGeom:
+    """One collision primitive in its link's frame.
+
+    ``size``: MuJoCo semantics (box half-extents; capsule/cylinder ``(radius, half-length,
+    ·)``; sphere ``(radius, ·, ·)``; for a mesh, the half-extents of its local bounding box).
+    ``pos``/``rot``: the geom frame in the link frame. ``vertices``/``faces``: mesh data in
+    the geom frame (``None`` for primitives).
+    """
+
+    name: str
+    link: int
+    kind: str
+    size: np.ndarray
+    pos: np.ndarray
+    rot: np.ndarray
+    vertices: np.ndarray | None = None
+    faces: np.ndarray | None = None
+    center: np.ndarray | None = None  # mesh bounding-box centre in the geom frame
+
+    def area(self) -> float:
+        s = self.size
+        if self.kind == BOX:
+            return float(8 * (s[0] * s[1] + s[1] * s[2] + s[0] * s[2]))
+        if self.kind == CAPSULE:
+            return float(4 * np.pi * s[0] ** 2 + 2 * np.pi * s[0] * 2 * s[1])
+        if self.kind == SPHERE:
+            return float(4 * np.pi * s[0] ** 2)
+        if self.kind == CYLINDER:
+            return float(2 * np.pi * s[0] ** 2 + 2 * np.pi * s[0] * 2 * s[1])
+        tri = self.vertices[self.faces]
+        return float(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]),
+                                          axis=1).sum())
+
+
+def collision_geoms_from_mjmodel(model, body_ids: list[int]) -> list[CollisionGeom]:
+    """Collision geoms (``contype`` or ``conaffinity`` set) of the given bodies, in order.
+
+    ``body_ids[i]`` is the MuJoCo body id of link ``i``.
+    """
+    import mujoco
+
+    from dexnoma.geometry.rotations import quat_to_matrix
+
+    kinds = {mujoco.mjtGeom.mjGEOM_BOX: BOX, mujoco.mjtGeom.mjGEOM_CAPSULE: CAPSULE,
+             mujoco.mjtGeom.mjGEOM_SPHERE: SPHERE, mujoco.mjtGeom.mjGEOM_CYLINDER: CYLINDER,
+             mujoco.mjtGeom.mjGEOM_MESH: MESH}
+    link_of = {b: i for i, b in enumerate(body_ids)}
+    geoms = []
+    for g in range(model.ngeom):
+        b = int(model.geom_bodyid[g])
+        if b not in link_of or not (model.geom_contype[g] or model.geom_conaffinity[g]):
+            continue
+        kind = kinds.get(int(model.geom_type[g]))
+        if kind is None:
+            continue
+        rot = quat_to_matrix(torch.as_tensor(model.geom_quat[g], dtype=torch.float64)).numpy()
+        size = np.array(model.geom_size[g], dtype=np.float64)
+        vertices = faces = center = None
+        if kind == MESH:
+            mid = int(model.geom_dataid[g])
+            va, vn = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+            fa, fn = model.mesh_faceadr[mid], model.mesh_facenum[mid]
+            vertices = np.array(model.mesh_vert[va : va + vn], dtype=np.float64)
+            faces = np.array(model.mesh_face[fa : fa + fn], dtype=np.int64)
+            lo, hi = vertices.min(0), vertices.max(0)
+            size, center = (hi - lo) / 2, (hi + lo) / 2
+        geoms.append(CollisionGeom(model.geom(g).name or f"geom{g}", link_of[b], kind, size,
+                                   np.array(model.geom_pos[g], dtype=np.float64), rot,
+                                   vertices, faces, center))
+    return geoms
+
+
+# ---------------------------------------------------------------- surface sampling (numpy)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _sample_box(half: np.ndarray, n: int, rng: np.random.Generator):
+    areas = np.array([half[1] * half[2], half[1] * half[2], half[0] * half[2],
+                      half[0] * half[2], half[0] * half[1], half[0] * half[1]])
+    face = rng.choice(6, size=n, p=areas / areas.sum())
+    axis, sign = face // 2, np.where(face % 2 == 0, 1.0, -1.0)
+    pts = rng.uniform(-1, 1, size=(n, 3)) * half
+    pts[np.arange(n), axis] = sign * half[axis]
+    normals = np.zeros((n, 3))
+    normals[np.arange(n), axis] = sign
+    return pts, normals
+
+
+def _sample_capsule(radius: float, half_len: float, n: int, rng: np.random.Generator,
+                    caps: bool = True):
+    """Capsule (``caps``) or cylinder surface, axis z."""
+    side = 2 * np.pi * radius * 2 * half_len
+    ends = (4 * np.pi if caps else 2 * np.pi) * radius**2
+    on_side = rng.uniform(size=n) < side / (side + ends)
+    pts, normals = np.zeros((n, 3)), np.zeros((n, 3))
+    ns = int(on_side.sum())
+    phi = rng.uniform(0, 2 * np.pi, size=ns)
+    normals[on_side] = np.stack([np.cos(phi), np.sin(phi), np.zeros(ns)], -1)
+    pts[on_side] = radius * normals[on_side]
+    pts[on_side, 2] = rng.uniform(-half_len, half_len, size=ns)
+    ne = n - ns
+    if caps:
+        d = _unit(rng.normal(size=(ne, 3)))
+        pts[~on_side] = radius * d + np.sign(d[:, 2:3] + 1e-300) * np.array([0, 0, half_len])
+        normals[~on_side] = d
+    else:
+        r = radius * np.sqrt(rng.uniform(size=ne))
+        phi = rng.uniform(0, 2 * np.pi, size=ne)
+        z = np.where(rng.uniform(size=ne) < 0.5, half_len, -half_len)
+        pts[~on_side] = np.stack([r * np.cos(phi), r * np.sin(phi), z], -1)
+        normals[~on_side] = np.stack([np.zeros(ne), np.zeros(ne), np.sign(z)], -1)
+    return pts, normals
+
+
+def _sample_mesh(vertices: np.ndarray, faces: np.ndarray, n: int, rng: np.random.Generator):
+    tri = vertices[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    f = rng.choice(len(faces), size=n, p=area / area.sum())
+    u, v = rng.uniform(size=(2, n))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    t = tri[f]
+    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    return pts, _unit(cross[f])
+
+
+def sample_geom_surface(geom: CollisionGeom, n: int, rng: np.random.Generator):
+    """``n`` points area-uniform on a geom's surface with outward normals, in the link frame.
+
+    Returns ``points (n, 3)``, ``normals (n, 3)``.
+    """
+    s = geom.size
+    if geom.kind == BOX:
+        p, nrm = _sample_box(s, n, rng)
+    elif geom.kind == CAPSULE:
+        p, nrm = _sample_capsule(s[0], s[1], n, rng, caps=True)
+    elif geom.kind == CYLINDER:
+        p, nrm = _sample_capsule(s[0], s[1], n, rng, caps=False)
+    elif geom.kind == SPHERE:
+        nrm = _unit(rng.normal(size=(n, 3)))
+        p = s[0] * nrm
+    else:
+        p, nrm = _sample_mesh(geom.vertices, geom.faces, n, rng)
+    return p @ geom.rot.T + geom.pos, nrm @ geom.rot.T
+
+
+def sample_tip_hemisphere(geom: CollisionGeom, n: int, rng: np.random.Generator):
+    """``n`` points uniform on the distal (+z) hemisphere cap of a capsule or sphere tip.
+
+    Returns ``points (n, 3)``, ``normals (n, 3)`` in the link frame.
+    """
+    if geom.kind not in (CAPSULE, SPHERE):
+        raise ValueError(f"tip hemisphere needs a capsule or sphere geom, got {geom.kind}")
+    d = _unit(rng.normal(size=(n, 3)))
+    d[:, 2] = np.abs(d[:, 2])
+    cap_center = np.array([0.0, 0.0, geom.size[1] if geom.kind == CAPSULE else 0.0])
+    p = cap_center + geom.size[0] * d
+    return p @ geom.rot.T + geom.pos, d @ geom.rot.T
+
+
+def sample_surface(geoms: list[CollisionGeom], n: int, rng: np.random.Generator):
+    """``n`` points area-uniform over several geoms (one link or the whole hand).
+
+    Returns ``points (n, 3)`` and ``normals (n, 3)`` in their links' frames, and
+    ``geom_index (n,)`` into ``geoms``.
+    """
+    areas = np.array([g.area() for g in geoms])
+    which = rng.choice(len(geoms), size=n, p=areas / areas.sum())
+    pts, nrm = np.zeros((n, 3)), np.zeros((n, 3))
+    for k, g in enumerate(geoms):
+        sel = np.flatnonzero(which == k)
+        if len(sel):
+            pts[sel], nrm[sel] = sample_geom_surface(g, len(sel), rng)
+    return pts, nrm, which
+
+
+# ------------------------------------------------------------ signed distance (torch)
+
+
+@dataclass(frozen=True)
+class GeomSet:
+    """All collision geoms stacked for batched signed distance, ``G`` geoms.
+
+    ``kind_code (G,)``: 0 box (incl. mesh bounding boxes), 1 capsule, 2 sphere, 3 cylinder.
+    ``link (G,)``, ``size (G, 3)``, ``pos (G, 3)`` and ``rot (G, 3, 3)`` in link frames.
+    """
+
+    kind_code: Tensor
+    link: Tensor
+    size: Tensor
+    pos: Tensor
+    rot: Tensor
+
+    @classmethod
+    def from_geoms(cls, geoms: list[CollisionGeom]) -> GeomSet:
+        code = {BOX: 0, MESH: 0, CAPSULE: 1, SPHERE: 2, CYLINDER: 3}
+        pos = [g.pos + (g.rot @ g.center if g.center is not None else 0.0) for g in geoms]
+        return cls(
+            kind_code=torch.tensor([code[g.kind] for g in geoms]),
+            link=torch.tensor([g.link for g in geoms]),
+            size=torch.as_tensor(np.stack([g.size for g in geoms])),
+            pos=torch.as_tensor(np.stack(pos)),
+            rot=torch.as_tensor(np.stack([g.rot for g in geoms])),
+        )
+
+    def to(self, dtype=None, device=None) -> GeomSet:
+        return GeomSet(self.kind_code.to(device), self.link.to(device),
+                       self.size.to(dtype=dtype, device=device),
+                       self.pos.to(dtype=dtype, device=device),
+                       self.rot.to(dtype=dtype, device=device))
+
+
+def primitive_sdf(p: Tensor, kind_code: Tensor, size: Tensor) -> Tensor:
+    """Signed distance of points ``p (..., G, P, 3)`` in each geom's frame → ``(..., G, P)``.
+
+    ``kind_code (G,)`` and ``size (G, 3)`` as in :class:`GeomSet`.
+    """
+    size = size[:, None, :]
+    # box
+    d = p.abs() - size
+    box = d.clamp_min(0).norm(dim=-1) + d.max(dim=-1).values.clamp_max(0)
+    # capsule: segment along z of half-length size[1], radius size[0]
+    seg = torch.stack([p[..., 0], p[..., 1],
+                       p[..., 2] - p[..., 2].clamp(-size[..., 1], size[..., 1])], -1)
+    capsule = seg.norm(dim=-1) - size[..., 0]
+    sphere = p.norm(dim=-1) - size[..., 0]
+    dr = p[..., :2].norm(dim=-1) - size[..., 0]
+    dz = p[..., 2].abs() - size[..., 1]
+    dd = torch.stack([dr, dz], -1)
+    cylinder = dd.clamp_min(0).norm(dim=-1) + dd.max(dim=-1).values.clamp_max(0)
+    k = kind_code[:, None]
+    return torch.where(k == 0, box, torch.where(k == 1, capsule,
+                                                torch.where(k == 2, sphere, cylinder)))
+
+
+def hand_signed_distance(geoms: GeomSet, link_rot: Tensor, link_pos: Tensor,
+                         points: Tensor) -> Tensor:
+    """Signed distance from points to the hand's collision geometry (min over geoms).
+
+    Args:
+        geoms: the hand's :class:`GeomSet` (same dtype/device).
+        link_rot ``(B, L, 3, 3)``, link_pos ``(B, L, 3)``: from forward kinematics.
+        points ``(B, P, 3)`` or ``(P, 3)``: query points in the same frame.
+
+    Returns:
+        ``(B, P)``; negative inside the hand.
+    """
+    rot = link_rot[:, geoms.link] @ geoms.rot  # (B, G, 3, 3): geom frames in the pose frame
+    pos = link_pos[:, geoms.link] + (link_rot[:, geoms.link] @ geoms.pos[..., None]).squeeze(-1)
+    if points.ndim == 2:
+        points = points.expand(link_rot.shape[0], -1, -1)
+    local = (points[:, None, :, :] - pos[:, :, None, :]) @ rot  # (B, G, P, 3) = Rᵀ(p − t)
+    return primitive_sdf(local, geoms.kind_code, geoms.size).min(dim=1).values

@@ -1,0 +1,65 @@
+"""Pose containers and the shape glossary.
+
+Hand pose vector (written once, here)
+-------------------------------------
+A hand pose is ``[t (3), rot6d (6), q (J)]`` (Allegro and LEAP: J = 16, so 25 values):
+
+- ``t`` and ``rot6d`` give ``T_frame_root``: the pose of the hand's *root body* frame (for
+  Allegro the Menagerie ``palm`` body) in the pose's frame (the object frame unless stated);
+  ``p_frame = R @ p_root + t``.
+- ``rot6d`` is the first two columns of ``R`` stacked ``[c0, c1]``; decode with
+  :func:`dexnoma.geometry.rotations.rot6d_to_matrix` (Gram–Schmidt).
+- ``q`` are the hand's joint angles (rad) in the MuJoCo model's joint order.
+
+Shape glossary: ``B`` poses in a batch, ``L`` links (bodies) of the hand, ``P`` points,
+``J`` hand joints, ``D = 9 + J`` pose dimension.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from dexnoma.geometry.rotations import matrix_to_rot6d, rot6d_to_matrix
+
+TRANSLATION_SLICE = slice(0, 3)
+ROT6D_SLICE = slice(3, 9)
+JOINTS_START = 9
+
+
+@dataclass(frozen=True)
+class HandPose:
+    """A batch of hand poses. ``t (B, 3)``, ``rot6d (B, 6)``, ``q (B, J)``."""
+
+    t: Tensor
+    rot6d: Tensor
+    q: Tensor
+
+    @classmethod
+    def from_vector(cls, pose: Tensor) -> HandPose:
+        """Split a ``(B, 9 + J)`` pose vector (a single ``(9 + J,)`` vector is batched)."""
+        if pose.ndim == 1:
+            pose = pose[None]
+        if pose.shape[-1] <= JOINTS_START:
+            raise ValueError(f"pose vectors need 9 + J values, got {pose.shape[-1]}")
+        return cls(pose[:, TRANSLATION_SLICE], pose[:, ROT6D_SLICE], pose[:, JOINTS_START:])
+
+    @classmethod
+    def from_matrix(cls, t: Tensor, rotation: Tensor, q: Tensor) -> HandPose:
+        """From ``t (B, 3)``, ``rotation (B, 3, 3)`` and ``q (B, J)``."""
+        return cls(t, matrix_to_rot6d(rotation), q)
+
+    def to_vector(self) -> Tensor:
+        """``(B, 9 + J)``."""
+        return torch.cat([self.t, self.rot6d, self.q], dim=-1)
+
+    @property
+    def rotation(self) -> Tensor:
+        """``(B, 3, 3)`` orthonormal ``R_frame_root``."""
+        return rot6d_to_matrix(self.rot6d)
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.t.shape[0])
