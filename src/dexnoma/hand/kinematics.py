@@ -163,15 +163,30 @@ def transform_link_points(
     Args:
         link_rot ``(B, L, 3, 3)``, link_pos ``(B, L, 3)``: from :func:`forward_kinematics`.
         link_index ``(P,)`` long: the link each point belongs to.
-        points_link ``(P, 3)``: points (or, with ``link_pos`` zero, directions) in link frames.
+        points_link ``(P, 3)``: points in link frames.
 
     Returns:
         ``(B, P, 3)``.
     """
-    rot = link_rot[:, link_index]  # (B, P, 3, 3)
-    return (rot @ points_link[None, :, :, None]).squeeze(-1) + link_pos[:, link_index]
+    return _per_link(link_rot, link_index, points_link) + link_pos[:, link_index]
 
 
 def transform_link_directions(link_rot: Tensor, link_index: Tensor, dirs_link: Tensor) -> Tensor:
     """Rotate ``(P, 3)`` link-frame directions into the pose frame → ``(B, P, 3)``."""
-    return (link_rot[:, link_index] @ dirs_link[None, :, :, None]).squeeze(-1)
+    return _per_link(link_rot, link_index, dirs_link)
+
+
+def _per_link(link_rot: Tensor, link_index: Tensor, vectors: Tensor) -> Tensor:
+    """``R[:, link_index[i]] @ vectors[i]`` for all i → ``(B, P, 3)``.
+
+    One small matmul per link instead of gathering a ``(B, P, 3, 3)`` tensor of rotations:
+    several times faster forward and backward for the candidate sets used here.
+    """
+    order = torch.argsort(link_index, stable=True)
+    links, counts = torch.unique_consecutive(link_index[order], return_counts=True)
+    chunks = torch.split(vectors[order], counts.tolist())
+    out = torch.cat([link_rot[:, l] @ c.T for l, c in zip(links.tolist(), chunks, strict=True)],
+                    dim=-1)  # (B, 3, P) in sorted order
+    inverse = torch.empty_like(order)
+    inverse[order] = torch.arange(len(order), device=order.device)
+    return out.transpose(1, 2)[:, inverse]
