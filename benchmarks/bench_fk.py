@@ -35,32 +35,36 @@ def main() -> None:
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     for dtype in (torch.float32, torch.float64):
-        hand = load_hand(args.hand, dtype=dtype)
-        cand = hand.contact_candidates()
-        pose = hand.identity_pose(args.batch)
-        pose[:, :3] += 0.01 * torch.randn(args.batch, 3, dtype=dtype)
-        pose.requires_grad_(True)
+        _bench(args, dtype)
 
-        def fk():
-            with torch.no_grad():
-                hand.forward_kinematics(pose)
 
-        def fk_backward():
+def _bench(args: argparse.Namespace, dtype: torch.dtype) -> None:
+    hand = load_hand(args.hand, dtype=dtype)
+    cand = hand.contact_candidates()
+    pose = hand.identity_pose(args.batch)
+    pose[:, :3] += 0.01 * torch.randn(args.batch, 3, dtype=dtype)
+    pose.requires_grad_(True)
+
+    def fk():
+        with torch.no_grad():
+            hand.forward_kinematics(pose)
+
+    def fk_backward():
+        rot, pos = hand.forward_kinematics(pose)
+        pts = hand.points_to_frame(rot, pos, cand.link, cand.points)
+        pts.square().sum().backward()
+
+    def candidates():
+        with torch.no_grad():
             rot, pos = hand.forward_kinematics(pose)
-            pts = hand.points_to_frame(rot, pos, cand.link, cand.points)
-            pts.square().sum().backward()
+            hand.points_to_frame(rot, pos, cand.link, cand.points)
 
-        def candidates():
-            with torch.no_grad():
-                rot, pos = hand.forward_kinematics(pose)
-                hand.points_to_frame(rot, pos, cand.link, cand.points)
-
-        name = str(dtype).replace("torch.", "")
-        for label, fn in (("fk", fk), ("fk+candidates", candidates),
-                          ("fk+candidates+backward", fk_backward)):
-            t = _time(fn, args.repeats)
-            print(f"{args.hand} {name:8s} batch {args.batch:5d} {label:24s} "
-                  f"{t * 1e3:8.2f} ms  {args.batch / t:12,.0f} poses/s")
+    name = str(dtype).replace("torch.", "")
+    for label, fn in (("fk", fk), ("fk+candidates", candidates),
+                      ("fk+candidates+backward", fk_backward)):
+        t = _time(fn, args.repeats)
+        print(f"{args.hand} {name:8s} batch {args.batch:5d} {label:24s} "
+              f"{t * 1e3:8.2f} ms  {args.batch / t:12,.0f} poses/s")
 
 
 if __name__ == "__main__":

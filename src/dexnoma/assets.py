@@ -29,7 +29,7 @@ def load_robot_spec(name: str, entry: str, drop_keyframes: bool = True):
     try:
         import mujoco_menagerie
     except ImportError as exc:  # pragma: no cover - a dependency
-        raise AssetError("mujoco_menagerie is not installed; pip install mujoco-menagerie") from exc
+        raise AssetError("mujoco_menagerie is missing; pip install mujoco-menagerie") from exc
     try:
         robot = mujoco_menagerie.get(name)
     except LookupError as exc:

@@ -161,3 +161,19 @@ def test_other_hands_have_candidates(menagerie_root, name):
                 + spec.num_palm_candidates)
     assert len(cand) == expected
     assert torch.allclose(cand.normals.norm(dim=-1), torch.ones(len(cand), dtype=torch.float64))
+
+
+def test_sparse_penetration_depth_matches_dense_sdf(allegro):
+    gen = torch.Generator().manual_seed(5)
+    pose = allegro.identity_pose(6)
+    pose[:, :3] += 0.02 * torch.randn(6, 3, generator=gen, dtype=torch.float64)
+    points = (torch.rand(800, 3, generator=gen, dtype=torch.float64) - 0.5) * 0.2
+    points[:, 2] += 0.02
+    pose.requires_grad_(True)
+    dense = (-allegro.signed_distance(pose, points)).clamp_min(0)
+    sparse = allegro.penetration_depth(pose, points)
+    assert (dense > 0).sum() > 20
+    assert torch.allclose(sparse, dense, atol=1e-12)
+    g_dense = torch.autograd.grad(dense.sum(), pose)[0]
+    g_sparse = torch.autograd.grad(sparse.sum(), pose)[0]
+    assert torch.allclose(g_sparse, g_dense, atol=1e-9)

@@ -235,27 +235,60 @@ class GeomSet:
                        self.rot.to(dtype=dtype, device=device))
 
 
+def _box_sdf(p: Tensor, size: Tensor) -> Tensor:
+    d = p.abs() - size
+    return d.clamp_min(0).norm(dim=-1) + d.max(dim=-1).values.clamp_max(0)
+
+
+def _capsule_sdf(p: Tensor, size: Tensor) -> Tensor:
+    """Segment along z of half-length ``size[1]``, radius ``size[0]``."""
+    half = size[..., 1]
+    z = p[..., 2] - torch.minimum(torch.maximum(p[..., 2], -half), half)
+    return torch.stack([p[..., 0], p[..., 1], z], -1).norm(dim=-1) - size[..., 0]
+
+
+def _sphere_sdf(p: Tensor, size: Tensor) -> Tensor:
+    return p.norm(dim=-1) - size[..., 0]
+
+
+def _cylinder_sdf(p: Tensor, size: Tensor) -> Tensor:
+    dd = torch.stack([p[..., :2].norm(dim=-1) - size[..., 0], p[..., 2].abs() - size[..., 1]], -1)
+    return dd.clamp_min(0).norm(dim=-1) + dd.max(dim=-1).values.clamp_max(0)
+
+
+_KIND_SDF = (_box_sdf, _capsule_sdf, _sphere_sdf, _cylinder_sdf)
+
+
 def primitive_sdf(p: Tensor, kind_code: Tensor, size: Tensor) -> Tensor:
     """Signed distance of points ``p (..., G, P, 3)`` in each geom's frame → ``(..., G, P)``.
 
-    ``kind_code (G,)`` and ``size (G, 3)`` as in :class:`GeomSet`.
+    ``kind_code (G,)`` and ``size (G, 3)`` as in :class:`GeomSet`. Each kind is evaluated
+    only on its own geoms.
     """
-    size = size[:, None, :]
-    # box
-    d = p.abs() - size
-    box = d.clamp_min(0).norm(dim=-1) + d.max(dim=-1).values.clamp_max(0)
-    # capsule: segment along z of half-length size[1], radius size[0]
-    seg = torch.stack([p[..., 0], p[..., 1],
-                       p[..., 2] - p[..., 2].clamp(-size[..., 1], size[..., 1])], -1)
-    capsule = seg.norm(dim=-1) - size[..., 0]
-    sphere = p.norm(dim=-1) - size[..., 0]
-    dr = p[..., :2].norm(dim=-1) - size[..., 0]
-    dz = p[..., 2].abs() - size[..., 1]
-    dd = torch.stack([dr, dz], -1)
-    cylinder = dd.clamp_min(0).norm(dim=-1) + dd.max(dim=-1).values.clamp_max(0)
-    k = kind_code[:, None]
-    return torch.where(k == 0, box, torch.where(k == 1, capsule,
-                                                torch.where(k == 2, sphere, cylinder)))
+    out = p.new_empty(p.shape[:-1])
+    for code in torch.unique(kind_code).tolist():
+        g = torch.nonzero(kind_code == code).flatten()
+        sel = p.index_select(-3, g)
+        out = out.index_copy(-2, g, _KIND_SDF[code](sel, size[g][:, None, :]))
+    return out
+
+
+def pair_sdf(p: Tensor, kind_code: Tensor, size: Tensor) -> Tensor:
+    """Signed distance for ``N`` (point, geom) pairs: ``p (N, 3)`` in the geom frame,
+    ``kind_code (N,)``, ``size (N, 3)`` → ``(N,)``."""
+    out = p.new_empty(p.shape[0])
+    for code in torch.unique(kind_code).tolist():
+        i = torch.nonzero(kind_code == code).flatten()
+        out = out.index_copy(0, i, _KIND_SDF[code](p[i], size[i]))
+    return out
+
+
+def _geom_frames(geoms: GeomSet, link_rot: Tensor, link_pos: Tensor) -> tuple[Tensor, Tensor]:
+    """Geom frames in the pose frame: ``rot (B, G, 3, 3)``, ``pos (B, G, 3)``."""
+    rot_link = link_rot[:, geoms.link]
+    rot = rot_link @ geoms.rot
+    pos = link_pos[:, geoms.link] + (rot_link @ geoms.pos[..., None]).squeeze(-1)
+    return rot, pos
 
 
 def hand_signed_distance(geoms: GeomSet, link_rot: Tensor, link_pos: Tensor,
@@ -270,9 +303,38 @@ def hand_signed_distance(geoms: GeomSet, link_rot: Tensor, link_pos: Tensor,
     Returns:
         ``(B, P)``; negative inside the hand.
     """
-    rot = link_rot[:, geoms.link] @ geoms.rot  # (B, G, 3, 3): geom frames in the pose frame
-    pos = link_pos[:, geoms.link] + (link_rot[:, geoms.link] @ geoms.pos[..., None]).squeeze(-1)
+    rot, pos = _geom_frames(geoms, link_rot, link_pos)
     if points.ndim == 2:
         points = points.expand(link_rot.shape[0], -1, -1)
     local = (points[:, None, :, :] - pos[:, :, None, :]) @ rot  # (B, G, P, 3) = Rᵀ(p − t)
     return primitive_sdf(local, geoms.kind_code, geoms.size).min(dim=1).values
+
+
+def hand_penetration_depth(geoms: GeomSet, link_rot: Tensor, link_pos: Tensor,
+                           points: Tensor) -> Tensor:
+    """Per point, the deepest penetration into any hand geom, ``max(0, −min_g d_g)``.
+
+    Same inputs as :func:`hand_signed_distance`; returns ``(B, P)``. Points are tested
+    against all geoms without gradients first; only the (few) penetrating pairs are
+    evaluated differentiably, which makes this many times cheaper than the dense SDF when
+    used as an energy term.
+    """
+    b_size = link_rot.shape[0]
+    if points.ndim == 2:
+        points = points.expand(b_size, -1, -1)
+    with torch.no_grad():
+        rot, pos = _geom_frames(geoms, link_rot, link_pos)
+        local = (points[:, None, :, :] - pos[:, :, None, :]) @ rot
+        inside = primitive_sdf(local, geoms.kind_code, geoms.size) < 0
+        b, g, p = torch.nonzero(inside, as_tuple=True)
+    depth = points.new_zeros(b_size * points.shape[1])
+    if b.numel() == 0:
+        return depth.view(b_size, -1) + 0 * link_pos.sum()  # keep the graph connected
+    rot_b = link_rot[b, geoms.link[g]] @ geoms.rot[g]  # (N, 3, 3)
+    pos_b = link_pos[b, geoms.link[g]] + (link_rot[b, geoms.link[g]]
+                                          @ geoms.pos[g][..., None]).squeeze(-1)
+    local_b = ((points[b, p] - pos_b)[:, None, :] @ rot_b).squeeze(1)
+    d = pair_sdf(local_b, geoms.kind_code[g], geoms.size[g])
+    flat = b * points.shape[1] + p
+    depth = depth.scatter_reduce(0, flat, (-d).clamp_min(0), reduce="amax", include_self=True)
+    return depth.view(b_size, -1)

@@ -25,7 +25,12 @@ from dexnoma.hand.contacts import (
     sample_contact_candidates,
     sample_hand_surface,
 )
-from dexnoma.hand.geoms import GeomSet, collision_geoms_from_mjmodel, hand_signed_distance
+from dexnoma.hand.geoms import (
+    GeomSet,
+    collision_geoms_from_mjmodel,
+    hand_penetration_depth,
+    hand_signed_distance,
+)
 from dexnoma.hand.keypoints import SelfPenetrationKeypoints, build_keypoints
 from dexnoma.hand.kinematics import (
     KinematicTree,
@@ -154,10 +159,17 @@ class HandModel:
 
     def signed_distance(self, pose: Tensor, points: Tensor, link_rot: Tensor | None = None,
                         link_pos: Tensor | None = None) -> Tensor:
-        """Signed distance (negative inside) from ``points (B|·, P, 3)`` to the hand → ``(B, P)``."""
+        """Signed distance (negative inside) of ``points (B|·, P, 3)`` to the hand, ``(B, P)``."""
         if link_rot is None or link_pos is None:
             link_rot, link_pos = self.forward_kinematics(pose)
         return hand_signed_distance(self.geom_set, link_rot, link_pos, points)
+
+    def penetration_depth(self, pose: Tensor, points: Tensor, link_rot: Tensor | None = None,
+                          link_pos: Tensor | None = None) -> Tensor:
+        """``max(0, −signed distance)`` per point ``(B, P)``, cheap for energies (sparse)."""
+        if link_rot is None or link_pos is None:
+            link_rot, link_pos = self.forward_kinematics(pose)
+        return hand_penetration_depth(self.geom_set, link_rot, link_pos, points)
 
     @cached_property
     def self_penetration_keypoints(self) -> SelfPenetrationKeypoints:

@@ -1,0 +1,186 @@
+"""Convex decomposition for MuJoCo collision with CoACD, cached on disk.
+
+MuJoCo collides convex hulls only, so a non-convex object is represented by a set of
+convex parts. :func:`convex_decomposition` runs CoACD (``coacd.run_coacd``) once per
+(mesh, parameters) and caches the parts in ``$DEXNOMA_CACHE_DIR/coacd`` (default
+``~/.cache/dexnoma/coacd``) as ``<sha256>.npz`` (read with ``allow_pickle=False``),
+written atomically (temporary file, then rename). The key hashes the mesh's vertices and
+faces, the CoACD parameters and the CoACD version. A convex mesh short-circuits to its
+hull (one part) without CoACD.
+
+The default :class:`CoacdConfig` is modest: a concavity threshold of 0.1 and at most 12
+parts, with reduced sampling and search (``resolution`` 1000, ``preprocess_resolution`` 30,
+MCTS 12 nodes x 60 iterations, depth 2). On two cores an L-shape takes ~0.1 s, a KIT scan
+0.1-2 s, a thin-walled ContactDB cup ~7 s. For higher fidelity lower ``threshold``
+(CoACD's default is 0.05) and raise the search parameters.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from dexnoma.errors import ConfigError
+
+_CACHE_FORMAT = "dexnoma-coacd-v1"
+# A watertight mesh within this fraction of its hull's volume is treated as convex.
+_CONVEX_TOLERANCE = 1e-5
+
+
+@dataclass(frozen=True)
+class CoacdConfig:
+    """Parameters passed to ``coacd.run_coacd`` (same names and meanings)."""
+
+    threshold: float = 0.1
+    max_convex_hull: int = 12
+    preprocess_mode: str = "auto"
+    preprocess_resolution: int = 30
+    resolution: int = 1000
+    mcts_nodes: int = 12
+    mcts_iterations: int = 60
+    mcts_max_depth: int = 2
+    merge: bool = True
+    max_ch_vertex: int = 128
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.01 <= self.threshold <= 1.0:
+            raise ConfigError(f"CoACD threshold must be in [0.01, 1], got {self.threshold}")
+        if self.max_convex_hull != -1 and self.max_convex_hull < 1:
+            raise ConfigError(
+                f"max_convex_hull must be >= 1 (or -1: no limit), got {self.max_convex_hull}"
+            )
+        if self.preprocess_mode not in ("auto", "on", "off"):
+            raise ConfigError(
+                f"preprocess_mode must be 'auto', 'on' or 'off', got {self.preprocess_mode!r}"
+            )
+        for name in ("preprocess_resolution", "resolution", "mcts_nodes", "mcts_iterations"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.mcts_max_depth < 1 or self.max_ch_vertex < 4:
+            raise ConfigError("mcts_max_depth must be >= 1 and max_ch_vertex >= 4")
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """Convex parts of a mesh (in the mesh's frame) and where they came from."""
+
+    parts: tuple[trimesh.Trimesh, ...]
+    from_cache: bool
+    convex: bool
+    cache_path: Path | None
+
+
+def default_cache_dir() -> Path:
+    """``$DEXNOMA_CACHE_DIR/coacd``, else ``~/.cache/dexnoma/coacd`` (read at call time)."""
+    root = os.environ.get("DEXNOMA_CACHE_DIR")
+    base = Path(root) if root else Path.home() / ".cache" / "dexnoma"
+    return base / "coacd"
+
+
+def _coacd_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("coacd")
+    except PackageNotFoundError:  # pragma: no cover - coacd is a dependency
+        return "unknown"
+
+
+def cache_key(mesh: trimesh.Trimesh, config: CoacdConfig) -> str:
+    """SHA-256 over the mesh's vertices and faces, the parameters and the CoACD version."""
+    h = hashlib.sha256()
+    h.update(_CACHE_FORMAT.encode())
+    h.update(_coacd_version().encode())
+    h.update(json.dumps(asdict(config), sort_keys=True).encode())
+    h.update(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
+    h.update(np.ascontiguousarray(mesh.faces, dtype="<i8").tobytes())
+    return h.hexdigest()
+
+
+def is_convex(mesh: trimesh.Trimesh) -> bool:
+    """A watertight mesh whose volume equals its convex hull's (to 1e-5 relative)."""
+    if not mesh.is_watertight:
+        return False
+    hull = mesh.convex_hull.volume
+    return hull > 0 and (hull - abs(mesh.volume)) <= _CONVEX_TOLERANCE * hull
+
+
+def _run_coacd(mesh: trimesh.Trimesh, config: CoacdConfig) -> list[tuple[np.ndarray, np.ndarray]]:
+    import coacd
+
+    coacd.set_log_level("error")  # CoACD logs to stdout otherwise, which --json needs clean
+    params = asdict(config)
+    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), **params)
+    return [(np.asarray(v, dtype=float), np.asarray(f, dtype=np.int64)) for v, f in parts]
+
+
+def _save_parts(path: Path, key: str, parts: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    arrays: dict[str, np.ndarray] = {
+        "format": np.array(_CACHE_FORMAT),
+        "key": np.array(key),
+        "num_parts": np.array(len(parts), dtype=np.int64),
+    }
+    for i, (v, f) in enumerate(parts):
+        arrays[f"vertices_{i}"] = v
+        arrays[f"faces_{i}"] = f
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _load_parts(path: Path, key: str) -> list[tuple[np.ndarray, np.ndarray]] | None:
+    """The cached parts, or ``None`` when the file is absent, corrupt or for another key."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if str(data["format"]) != _CACHE_FORMAT or str(data["key"]) != key:
+                return None
+            n = int(data["num_parts"])
+            return [(data[f"vertices_{i}"], data[f"faces_{i}"]) for i in range(n)]
+    except Exception:  # a truncated or foreign file: recompute and overwrite
+        return None
+
+
+def convex_decomposition(
+    mesh: trimesh.Trimesh,
+    config: CoacdConfig | None = None,
+    *,
+    cache_dir: str | Path | None = None,
+    use_cache: bool = True,
+) -> Decomposition:
+    """Convex parts of ``mesh`` for collision; cached by :func:`cache_key`.
+
+    Returns a :class:`Decomposition`; each part is a closed convex ``Trimesh`` in the
+    mesh's frame.
+    """
+    config = CoacdConfig() if config is None else config
+    if is_convex(mesh):
+        return Decomposition(
+            parts=(mesh.convex_hull,), from_cache=False, convex=True, cache_path=None
+        )
+    key = cache_key(mesh, config)
+    path = (Path(cache_dir) if cache_dir is not None else default_cache_dir()) / f"{key}.npz"
+    cached = _load_parts(path, key) if use_cache else None
+    from_cache = cached is not None
+    raw = cached if cached is not None else _run_coacd(mesh, config)
+    if not from_cache and use_cache:
+        _save_parts(path, key, raw)
+    parts = tuple(trimesh.Trimesh(v, f, process=True).convex_hull for v, f in raw)
+    return Decomposition(
+        parts=parts, from_cache=from_cache, convex=False, cache_path=path if use_cache else None
+    )
