@@ -35,9 +35,8 @@ def load_robot_spec(name: str, entry: str, drop_keyframes: bool = True):
     except LookupError as exc:
         raise AssetError(f"unknown Menagerie robot {name!r}: {exc}") from None
     if entry not in robot.entry_names:
-        raise AssetError(
-            f"Menagerie robot {name!r} has no entry {entry!r}; valid: {', '.join(robot.entry_names)}"
-        )
+        valid = ", ".join(robot.entry_names)
+        raise AssetError(f"Menagerie robot {name!r} has no entry {entry!r}; valid: {valid}")
     try:
         spec = robot.spec(entry)
     except Exception as exc:  # download / lookup / parse failures from the registry
