@@ -60,11 +60,16 @@ def _bench(args: argparse.Namespace, dtype: torch.dtype) -> None:
             hand.points_to_frame(rot, pos, cand.link, cand.points)
 
     name = str(dtype).replace("torch.", "")
-    for label, fn in (("fk", fk), ("fk+candidates", candidates),
-                      ("fk+candidates+backward", fk_backward)):
+    for label, fn in (
+        ("fk", fk),
+        ("fk+candidates", candidates),
+        ("fk+candidates+backward", fk_backward),
+    ):
         t = _time(fn, args.repeats)
-        print(f"{args.hand} {name:8s} batch {args.batch:5d} {label:24s} "
-              f"{t * 1e3:8.2f} ms  {args.batch / t:12,.0f} poses/s")
+        print(
+            f"{args.hand} {name:8s} batch {args.batch:5d} {label:24s} "
+            f"{t * 1e3:8.2f} ms  {args.batch / t:12,.0f} poses/s"
+        )
 
 
 if __name__ == "__main__":

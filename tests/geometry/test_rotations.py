@@ -23,8 +23,9 @@ def rotations() -> torch.Tensor:
 
 def test_random_rotations_are_orthonormal(rotations):
     eye = torch.eye(3, dtype=torch.float64)
-    assert torch.allclose(rotations.transpose(-1, -2) @ rotations, eye.expand_as(rotations),
-                          atol=1e-12)
+    assert torch.allclose(
+        rotations.transpose(-1, -2) @ rotations, eye.expand_as(rotations), atol=1e-12
+    )
     assert torch.allclose(torch.linalg.det(rotations), torch.ones(500, dtype=torch.float64))
 
 
@@ -55,8 +56,11 @@ def test_quaternion_round_trip_and_wxyz_convention(rotations):
     # 90° about z, wxyz
     qz = torch.tensor([math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)], dtype=torch.float64)
     rz = quat_to_matrix(qz)
-    assert torch.allclose(rz @ torch.tensor([1.0, 0, 0], dtype=torch.float64),
-                          torch.tensor([0.0, 1.0, 0], dtype=torch.float64), atol=1e-12)
+    assert torch.allclose(
+        rz @ torch.tensor([1.0, 0, 0], dtype=torch.float64),
+        torch.tensor([0.0, 1.0, 0], dtype=torch.float64),
+        atol=1e-12,
+    )
 
 
 def test_axis_angle_matches_quaternion():

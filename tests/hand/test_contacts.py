@@ -10,8 +10,16 @@ from dexnoma.hand.keypoints import self_penetration
 from dexnoma.hand.model import load_hand, load_hand_mjmodel
 
 PAPER_FINGER_LINKS = {  # Table II, DexGraspNet numbering → Menagerie bodies
-    1: "ff_proximal", 2: "ff_medial", 3: "ff_distal", 5: "mf_proximal", 6: "mf_medial",
-    7: "mf_distal", 9: "rf_proximal", 10: "rf_medial", 11: "rf_distal", 14: "th_medial",
+    1: "ff_proximal",
+    2: "ff_medial",
+    3: "ff_distal",
+    5: "mf_proximal",
+    6: "mf_medial",
+    7: "mf_distal",
+    9: "rf_proximal",
+    10: "rf_medial",
+    11: "rf_distal",
+    14: "th_medial",
     15: "th_distal",
 }
 
@@ -25,8 +33,8 @@ def _link_sdf(hand, link: int, points_link: torch.Tensor) -> torch.Tensor:
     """Signed distance of link-frame points to the collision geoms of one link."""
     gs = hand.geom_set
     sel = gs.link == link
-    local = (points_link[None] - gs.pos[sel][:, None]) @ gs.rot[sel]
-    return primitive_sdf(local, gs.kind_code[sel], gs.size[sel]).min(0).values
+    local = torch.einsum("pgi,gij->pgj", points_link[:, None] - gs.pos[sel][None], gs.rot[sel])
+    return primitive_sdf(local, gs.kind_code[sel], gs.size[sel]).min(-1).values
 
 
 def test_table_ii_counts(allegro):
@@ -50,8 +58,11 @@ def test_candidates_lie_on_link_surfaces_with_outward_normals(allegro):
         sel = cand.link == link
         p, n = cand.points[sel], cand.normals[sel]
         assert _link_sdf(allegro, link, p).abs().max() < 1e-9
-        assert torch.allclose(_link_sdf(allegro, link, p + eps * n),
-                              torch.full((len(p),), eps, dtype=torch.float64), atol=1e-9)
+        assert torch.allclose(
+            _link_sdf(allegro, link, p + eps * n),
+            torch.full((len(p),), eps, dtype=torch.float64),
+            atol=1e-9,
+        )
         assert torch.all(_link_sdf(allegro, link, p - eps * n) < 0)
 
 
@@ -99,16 +110,18 @@ def test_hand_signed_distance_analytic_box(allegro):
     palm = [g for g in allegro.geoms if g.link == allegro.palm_index]
     (box,) = palm
     face_x = box.pos[0] + box.size[0]  # the +x face, where v_palm = +x points
-    pts = torch.tensor([[face_x + 0.01, 0.0, box.pos[2]], [face_x - 0.005, 0.0, box.pos[2]]],
-                       dtype=torch.float64)
+    pts = torch.tensor(
+        [[face_x + 0.01, 0.0, box.pos[2]], [face_x - 0.005, 0.0, box.pos[2]]], dtype=torch.float64
+    )
     sdf = allegro.signed_distance(pose, pts)[0]
     assert sdf[0].item() == pytest.approx(0.01, abs=1e-12)
     assert sdf[1].item() == pytest.approx(-0.005, abs=1e-12)
 
 
 def test_palm_normal_points_where_fingers_curl(allegro):
-    pose = allegro.identity_pose(1, q=torch.zeros(16, dtype=torch.float64).clamp(
-        allegro.joint_lower, allegro.joint_upper))
+    pose = allegro.identity_pose(
+        1, q=torch.zeros(16, dtype=torch.float64).clamp(allegro.joint_lower, allegro.joint_upper)
+    )
     rot, pos = allegro.forward_kinematics(pose)
     tip = allegro.link_names.index("mf_tip")
     curled = pose.clone()
@@ -137,7 +150,8 @@ def test_self_penetration_implies_mujoco_contact(menagerie_root, allegro):
     gen = torch.Generator().manual_seed(0)
     n = 300
     q = allegro.joint_lower + torch.rand(n, 16, generator=gen, dtype=torch.float64) * (
-        allegro.joint_upper - allegro.joint_lower)
+        allegro.joint_upper - allegro.joint_lower
+    )
     pose = allegro.identity_pose(n, q=q)
     rot, pos = allegro.forward_kinematics(pose)
     pen = self_penetration(kp, allegro.points_to_frame(rot, pos, kp.link, kp.centers))
@@ -156,9 +170,11 @@ def test_other_hands_have_candidates(menagerie_root, name):
     hand = load_hand(name)
     cand = hand.contact_candidates()
     spec = hand.spec
-    expected = (len(spec.tip_bodies) * spec.num_tip_candidates
-                + len(spec.finger_link_bodies) * spec.num_link_candidates
-                + spec.num_palm_candidates)
+    expected = (
+        len(spec.tip_bodies) * spec.num_tip_candidates
+        + len(spec.finger_link_bodies) * spec.num_link_candidates
+        + spec.num_palm_candidates
+    )
     assert len(cand) == expected
     assert torch.allclose(cand.normals.norm(dim=-1), torch.ones(len(cand), dtype=torch.float64))
 

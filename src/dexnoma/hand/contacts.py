@@ -44,9 +44,13 @@ class ContactCandidates:
         return out
 
     def to(self, dtype=None, device=None) -> ContactCandidates:
-        return ContactCandidates(self.points.to(dtype=dtype, device=device),
-                                 self.normals.to(dtype=dtype, device=device),
-                                 self.link.to(device), self.region.to(device), self.link_names)
+        return ContactCandidates(
+            self.points.to(dtype=dtype, device=device),
+            self.normals.to(dtype=dtype, device=device),
+            self.link.to(device),
+            self.region.to(device),
+            self.link_names,
+        )
 
 
 def _geoms_of(geoms: list[CollisionGeom], link: int) -> list[CollisionGeom]:
@@ -56,8 +60,9 @@ def _geoms_of(geoms: list[CollisionGeom], link: int) -> list[CollisionGeom]:
     return found
 
 
-def sample_contact_candidates(spec: HandSpec, link_names: tuple[str, ...],
-                              geoms: list[CollisionGeom], seed: int = 0) -> ContactCandidates:
+def sample_contact_candidates(
+    spec: HandSpec, link_names: tuple[str, ...], geoms: list[CollisionGeom], seed: int = 0
+) -> ContactCandidates:
     """Sample the candidates for ``spec`` (tips, finger links, palm, in that order)."""
     rng = np.random.default_rng(seed)
     pts, nrm, links, regions = [], [], [], []
@@ -105,8 +110,11 @@ class SurfacePoints:
     link: Tensor
 
     def to(self, dtype=None, device=None) -> SurfacePoints:
-        return SurfacePoints(self.points.to(dtype=dtype, device=device),
-                             self.normals.to(dtype=dtype, device=device), self.link.to(device))
+        return SurfacePoints(
+            self.points.to(dtype=dtype, device=device),
+            self.normals.to(dtype=dtype, device=device),
+            self.link.to(device),
+        )
 
 
 def sample_hand_surface(geoms: list[CollisionGeom], n: int, seed: int = 0) -> SurfacePoints:

@@ -49,8 +49,10 @@ class CollisionGeom:
         if self.kind == CYLINDER:
             return float(2 * np.pi * s[0] ** 2 + 2 * np.pi * s[0] * 2 * s[1])
         tri = self.vertices[self.faces]
-        return float(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]),
-                                          axis=1).sum())
+        return float(
+            0.5
+            * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+        )
 
 
 def collision_geoms_from_mjmodel(model, body_ids: list[int]) -> list[CollisionGeom]:
@@ -62,9 +64,13 @@ def collision_geoms_from_mjmodel(model, body_ids: list[int]) -> list[CollisionGe
 
     from dexnoma.geometry.rotations import quat_to_matrix
 
-    kinds = {mujoco.mjtGeom.mjGEOM_BOX: BOX, mujoco.mjtGeom.mjGEOM_CAPSULE: CAPSULE,
-             mujoco.mjtGeom.mjGEOM_SPHERE: SPHERE, mujoco.mjtGeom.mjGEOM_CYLINDER: CYLINDER,
-             mujoco.mjtGeom.mjGEOM_MESH: MESH}
+    kinds = {
+        mujoco.mjtGeom.mjGEOM_BOX: BOX,
+        mujoco.mjtGeom.mjGEOM_CAPSULE: CAPSULE,
+        mujoco.mjtGeom.mjGEOM_SPHERE: SPHERE,
+        mujoco.mjtGeom.mjGEOM_CYLINDER: CYLINDER,
+        mujoco.mjtGeom.mjGEOM_MESH: MESH,
+    }
     link_of = {b: i for i, b in enumerate(body_ids)}
     geoms = []
     for g in range(model.ngeom):
@@ -85,9 +91,19 @@ def collision_geoms_from_mjmodel(model, body_ids: list[int]) -> list[CollisionGe
             faces = np.array(model.mesh_face[fa : fa + fn], dtype=np.int64)
             lo, hi = vertices.min(0), vertices.max(0)
             size, center = (hi - lo) / 2, (hi + lo) / 2
-        geoms.append(CollisionGeom(model.geom(g).name or f"geom{g}", link_of[b], kind, size,
-                                   np.array(model.geom_pos[g], dtype=np.float64), rot,
-                                   vertices, faces, center))
+        geoms.append(
+            CollisionGeom(
+                model.geom(g).name or f"geom{g}",
+                link_of[b],
+                kind,
+                size,
+                np.array(model.geom_pos[g], dtype=np.float64),
+                rot,
+                vertices,
+                faces,
+                center,
+            )
+        )
     return geoms
 
 
@@ -99,8 +115,16 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 def _sample_box(half: np.ndarray, n: int, rng: np.random.Generator):
-    areas = np.array([half[1] * half[2], half[1] * half[2], half[0] * half[2],
-                      half[0] * half[2], half[0] * half[1], half[0] * half[1]])
+    areas = np.array(
+        [
+            half[1] * half[2],
+            half[1] * half[2],
+            half[0] * half[2],
+            half[0] * half[2],
+            half[0] * half[1],
+            half[0] * half[1],
+        ]
+    )
     face = rng.choice(6, size=n, p=areas / areas.sum())
     axis, sign = face // 2, np.where(face % 2 == 0, 1.0, -1.0)
     pts = rng.uniform(-1, 1, size=(n, 3)) * half
@@ -110,8 +134,9 @@ def _sample_box(half: np.ndarray, n: int, rng: np.random.Generator):
     return pts, normals
 
 
-def _sample_capsule(radius: float, half_len: float, n: int, rng: np.random.Generator,
-                    caps: bool = True):
+def _sample_capsule(
+    radius: float, half_len: float, n: int, rng: np.random.Generator, caps: bool = True
+):
     """Capsule (``caps``) or cylinder surface, axis z."""
     side = 2 * np.pi * radius * 2 * half_len
     ends = (4 * np.pi if caps else 2 * np.pi) * radius**2
@@ -228,11 +253,28 @@ class GeomSet:
             rot=torch.as_tensor(np.stack([g.rot for g in geoms])),
         )
 
+    @property
+    def bounding_half_extents(self) -> Tensor:
+        """``(G, 3)`` half-extents of each geom's local axis-aligned bounding box."""
+        r, h = self.size[:, 0], self.size[:, 1]
+        by_kind = torch.stack(
+            [
+                self.size,  # box
+                torch.stack([r, r, h + r], -1),  # capsule
+                torch.stack([r, r, r], -1),  # sphere
+                torch.stack([r, r, h], -1),  # cylinder
+            ]
+        )
+        return by_kind[self.kind_code, torch.arange(len(self.kind_code))]
+
     def to(self, dtype=None, device=None) -> GeomSet:
-        return GeomSet(self.kind_code.to(device), self.link.to(device),
-                       self.size.to(dtype=dtype, device=device),
-                       self.pos.to(dtype=dtype, device=device),
-                       self.rot.to(dtype=dtype, device=device))
+        return GeomSet(
+            self.kind_code.to(device),
+            self.link.to(device),
+            self.size.to(dtype=dtype, device=device),
+            self.pos.to(dtype=dtype, device=device),
+            self.rot.to(dtype=dtype, device=device),
+        )
 
 
 def _box_sdf(p: Tensor, size: Tensor) -> Tensor:
@@ -260,7 +302,7 @@ _KIND_SDF = (_box_sdf, _capsule_sdf, _sphere_sdf, _cylinder_sdf)
 
 
 def primitive_sdf(p: Tensor, kind_code: Tensor, size: Tensor) -> Tensor:
-    """Signed distance of points ``p (..., G, P, 3)`` in each geom's frame → ``(..., G, P)``.
+    """Signed distance of points ``p (..., G, 3)`` in each geom's frame → ``(..., G)``.
 
     ``kind_code (G,)`` and ``size (G, 3)`` as in :class:`GeomSet`. Each kind is evaluated
     only on its own geoms.
@@ -268,8 +310,7 @@ def primitive_sdf(p: Tensor, kind_code: Tensor, size: Tensor) -> Tensor:
     out = p.new_empty(p.shape[:-1])
     for code in torch.unique(kind_code).tolist():
         g = torch.nonzero(kind_code == code).flatten()
-        sel = p.index_select(-3, g)
-        out = out.index_copy(-2, g, _KIND_SDF[code](sel, size[g][:, None, :]))
+        out = out.index_copy(-1, g, _KIND_SDF[code](p.index_select(-2, g), size[g]))
     return out
 
 
@@ -285,14 +326,27 @@ def pair_sdf(p: Tensor, kind_code: Tensor, size: Tensor) -> Tensor:
 
 def _geom_frames(geoms: GeomSet, link_rot: Tensor, link_pos: Tensor) -> tuple[Tensor, Tensor]:
     """Geom frames in the pose frame: ``rot (B, G, 3, 3)``, ``pos (B, G, 3)``."""
-    rot_link = link_rot[:, geoms.link]
+    rot_link = link_rot.index_select(1, geoms.link)
     rot = rot_link @ geoms.rot
-    pos = link_pos[:, geoms.link] + (rot_link @ geoms.pos[..., None]).squeeze(-1)
+    pos = link_pos.index_select(1, geoms.link) + (rot_link @ geoms.pos[..., None]).squeeze(-1)
     return rot, pos
 
 
-def hand_signed_distance(geoms: GeomSet, link_rot: Tensor, link_pos: Tensor,
-                         points: Tensor) -> Tensor:
+def _points_in_geom_frames(rot: Tensor, pos: Tensor, points: Tensor) -> Tensor:
+    """``Rᵀ(p − t)`` for every point and geom: ``points (B, P, 3)`` → ``(B, P, G, 3)``.
+
+    One batched matmul against all geom rotations side by side (no ``(B, G, P, 3)``
+    broadcast of the points).
+    """
+    b, g = rot.shape[:2]
+    rot_all = rot.permute(0, 2, 1, 3).reshape(b, 3, g * 3)  # [R_1 … R_G] as columns
+    bias = -(pos[:, :, None, :] @ rot).reshape(b, 1, g * 3)  # −tᵀR per geom
+    return torch.baddbmm(bias, points, rot_all).view(b, points.shape[1], g, 3)
+
+
+def hand_signed_distance(
+    geoms: GeomSet, link_rot: Tensor, link_pos: Tensor, points: Tensor
+) -> Tensor:
     """Signed distance from points to the hand's collision geometry (min over geoms).
 
     Args:
@@ -306,33 +360,33 @@ def hand_signed_distance(geoms: GeomSet, link_rot: Tensor, link_pos: Tensor,
     rot, pos = _geom_frames(geoms, link_rot, link_pos)
     if points.ndim == 2:
         points = points.expand(link_rot.shape[0], -1, -1)
-    local = (points[:, None, :, :] - pos[:, :, None, :]) @ rot  # (B, G, P, 3) = Rᵀ(p − t)
-    return primitive_sdf(local, geoms.kind_code, geoms.size).min(dim=1).values
+    local = _points_in_geom_frames(rot, pos, points)
+    return primitive_sdf(local, geoms.kind_code, geoms.size).min(dim=-1).values
 
 
-def hand_penetration_depth(geoms: GeomSet, link_rot: Tensor, link_pos: Tensor,
-                           points: Tensor) -> Tensor:
+def hand_penetration_depth(
+    geoms: GeomSet, link_rot: Tensor, link_pos: Tensor, points: Tensor
+) -> Tensor:
     """Per point, the deepest penetration into any hand geom, ``max(0, −min_g d_g)``.
 
     Same inputs as :func:`hand_signed_distance`; returns ``(B, P)``. Points are tested
-    against all geoms without gradients first; only the (few) penetrating pairs are
-    evaluated differentiably, which makes this many times cheaper than the dense SDF when
-    used as an energy term.
+    against every geom's bounding box without gradients first; only the (few) candidate
+    pairs are evaluated exactly and differentiably, which makes this many times cheaper
+    than the dense SDF when used as an energy term.
     """
     b_size = link_rot.shape[0]
     if points.ndim == 2:
         points = points.expand(b_size, -1, -1)
-    with torch.no_grad():
+    with torch.no_grad():  # candidates: points inside a geom's bounding box
         rot, pos = _geom_frames(geoms, link_rot, link_pos)
-        local = (points[:, None, :, :] - pos[:, :, None, :]) @ rot
-        inside = primitive_sdf(local, geoms.kind_code, geoms.size) < 0
-        b, g, p = torch.nonzero(inside, as_tuple=True)
+        local = _points_in_geom_frames(rot, pos, points)
+        b, p, g = torch.nonzero((local.abs() < geoms.bounding_half_extents).all(-1), as_tuple=True)
     depth = points.new_zeros(b_size * points.shape[1])
     if b.numel() == 0:
         return depth.view(b_size, -1) + 0 * link_pos.sum()  # keep the graph connected
-    rot_b = link_rot[b, geoms.link[g]] @ geoms.rot[g]  # (N, 3, 3)
-    pos_b = link_pos[b, geoms.link[g]] + (link_rot[b, geoms.link[g]]
-                                          @ geoms.pos[g][..., None]).squeeze(-1)
+    link = geoms.link[g]
+    rot_b = link_rot[b, link] @ geoms.rot[g]  # (N, 3, 3)
+    pos_b = link_pos[b, link] + (link_rot[b, link] @ geoms.pos[g][..., None]).squeeze(-1)
     local_b = ((points[b, p] - pos_b)[:, None, :] @ rot_b).squeeze(1)
     d = pair_sdf(local_b, geoms.kind_code[g], geoms.size[g])
     flat = b * points.shape[1] + p

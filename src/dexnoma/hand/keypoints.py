@@ -30,9 +30,12 @@ class SelfPenetrationKeypoints:
     pairs: Tensor
 
     def to(self, dtype=None, device=None) -> SelfPenetrationKeypoints:
-        return SelfPenetrationKeypoints(self.centers.to(dtype=dtype, device=device),
-                                        self.radii.to(dtype=dtype, device=device),
-                                        self.link.to(device), self.pairs.to(device))
+        return SelfPenetrationKeypoints(
+            self.centers.to(dtype=dtype, device=device),
+            self.radii.to(dtype=dtype, device=device),
+            self.link.to(device),
+            self.pairs.to(device),
+        )
 
 
 def _line(half_len: float, radius: float) -> np.ndarray:
@@ -65,8 +68,12 @@ def geom_spheres(geom: CollisionGeom) -> tuple[np.ndarray, np.ndarray]:
     return local @ geom.rot.T + geom.pos, np.full(len(local), r)
 
 
-def build_keypoints(geoms: list[CollisionGeom], parent: tuple[int, ...],
-                    excluded: set[frozenset[int]], open_centers_fn) -> SelfPenetrationKeypoints:
+def build_keypoints(
+    geoms: list[CollisionGeom],
+    parent: tuple[int, ...],
+    excluded: set[frozenset[int]],
+    open_centers_fn,
+) -> SelfPenetrationKeypoints:
     """Keypoints for a hand.
 
     Args:
@@ -93,7 +100,9 @@ def build_keypoints(geoms: list[CollisionGeom], parent: tuple[int, ...],
     overlap = np.linalg.norm(world[i] - world[j], axis=1) < r[i] + r[j]
     keep = ~adjacent & ~overlap
     return SelfPenetrationKeypoints(
-        centers=torch.as_tensor(c), radii=torch.as_tensor(r), link=torch.as_tensor(link),
+        centers=torch.as_tensor(c),
+        radii=torch.as_tensor(r),
+        link=torch.as_tensor(link),
         pairs=torch.as_tensor(np.stack([i[keep], j[keep]], -1)),
     )
 

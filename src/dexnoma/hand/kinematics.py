@@ -58,9 +58,16 @@ class KinematicTree:
             return x.to(dtype=dtype, device=device)
 
         return KinematicTree(
-            self.body_names, self.parent, move(self.body_pos), move(self.body_rot),
-            self.joint_names, self.joint_body, self.joint_type, move(self.joint_axis),
-            move(self.joint_anchor), move(self.joint_qpos0),
+            self.body_names,
+            self.parent,
+            move(self.body_pos),
+            move(self.body_rot),
+            self.joint_names,
+            self.joint_body,
+            self.joint_type,
+            move(self.joint_axis),
+            move(self.joint_anchor),
+            move(self.joint_qpos0),
         )
 
 
@@ -89,8 +96,10 @@ def tree_from_mjmodel(model, root_body: str) -> KinematicTree:
             elif jtype == mujoco.mjtJoint.mjJNT_SLIDE:
                 joint_type.append(SLIDE)
             else:
-                raise AssetError(f"joint {model.joint(j).name!r}: only hinge and slide joints "
-                                 "are supported inside a hand")
+                raise AssetError(
+                    f"joint {model.joint(j).name!r}: only hinge and slide joints "
+                    "are supported inside a hand"
+                )
             joint_names.append(model.joint(j).name)
             joint_body.append(local[b])
             axes.append(model.jnt_axis[j])
@@ -168,7 +177,7 @@ def transform_link_points(
     Returns:
         ``(B, P, 3)``.
     """
-    return _per_link(link_rot, link_index, points_link) + link_pos[:, link_index]
+    return _per_link(link_rot, link_index, points_link) + link_pos.index_select(1, link_index)
 
 
 def transform_link_directions(link_rot: Tensor, link_index: Tensor, dirs_link: Tensor) -> Tensor:
@@ -185,8 +194,9 @@ def _per_link(link_rot: Tensor, link_index: Tensor, vectors: Tensor) -> Tensor:
     order = torch.argsort(link_index, stable=True)
     links, counts = torch.unique_consecutive(link_index[order], return_counts=True)
     chunks = torch.split(vectors[order], counts.tolist())
-    out = torch.cat([link_rot[:, l] @ c.T for l, c in zip(links.tolist(), chunks, strict=True)],
-                    dim=-1)  # (B, 3, P) in sorted order
+    out = torch.cat(
+        [link_rot[:, l] @ c.T for l, c in zip(links.tolist(), chunks, strict=True)], dim=-1
+    )  # (B, 3, P) in sorted order
     inverse = torch.empty_like(order)
     inverse[order] = torch.arange(len(order), device=order.device)
-    return out.transpose(1, 2)[:, inverse]
+    return out.transpose(1, 2).index_select(1, inverse)

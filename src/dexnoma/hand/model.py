@@ -47,8 +47,14 @@ DEFAULT_NUM_SURFACE_POINTS = 1024
 class HandModel:
     """A hand: kinematic tree, joint limits, collision geoms, candidates, palm normal."""
 
-    def __init__(self, spec: HandSpec, mj_model, dtype: torch.dtype = torch.float64,
-                 device: torch.device | str = "cpu", candidate_seed: int = 0) -> None:
+    def __init__(
+        self,
+        spec: HandSpec,
+        mj_model,
+        dtype: torch.dtype = torch.float64,
+        device: torch.device | str = "cpu",
+        candidate_seed: int = 0,
+    ) -> None:
         import mujoco
 
         self.spec = spec
@@ -58,12 +64,14 @@ class HandModel:
         tree64 = tree_from_mjmodel(mj_model, spec.root_body)
         self._tree64 = tree64
         self.tree: KinematicTree = tree64.to(dtype, self.device)
-        body_ids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, n)
-                    for n in tree64.body_names]
+        body_ids = [
+            mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, n) for n in tree64.body_names
+        ]
         self.body_ids = body_ids
         self.geoms = collision_geoms_from_mjmodel(mj_model, body_ids)
-        jnt_ids = [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, n)
-                   for n in tree64.joint_names]
+        jnt_ids = [
+            mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in tree64.joint_names
+        ]
         rng = np.array([mj_model.jnt_range[j] for j in jnt_ids], dtype=np.float64)
         limited = np.array([bool(mj_model.jnt_limited[j]) for j in jnt_ids])
         rng[~limited] = (-np.pi, np.pi)
@@ -103,8 +111,13 @@ class HandModel:
 
     def to(self, dtype: torch.dtype | None = None, device=None) -> HandModel:
         """A copy on another dtype/device (shares the MjModel)."""
-        return HandModel(self.spec, self.mj_model, dtype or self.dtype,
-                         device if device is not None else self.device, self.candidate_seed)
+        return HandModel(
+            self.spec,
+            self.mj_model,
+            dtype or self.dtype,
+            device if device is not None else self.device,
+            self.candidate_seed,
+        )
 
     def open_pose(self) -> Tensor:
         """``(J,)`` canonical open joint configuration, clipped to the limits."""
@@ -142,8 +155,9 @@ class HandModel:
 
     @cached_property
     def _candidates64(self) -> ContactCandidates:
-        return sample_contact_candidates(self.spec, self.link_names, self.geoms,
-                                         seed=self.candidate_seed)
+        return sample_contact_candidates(
+            self.spec, self.link_names, self.geoms, seed=self.candidate_seed
+        )
 
     def contact_candidates(self) -> ContactCandidates:
         """The Table II candidates (deterministic in ``candidate_seed``)."""
@@ -157,15 +171,25 @@ class HandModel:
     def geom_set(self) -> GeomSet:
         return GeomSet.from_geoms(self.geoms).to(self.dtype, self.device)
 
-    def signed_distance(self, pose: Tensor, points: Tensor, link_rot: Tensor | None = None,
-                        link_pos: Tensor | None = None) -> Tensor:
+    def signed_distance(
+        self,
+        pose: Tensor,
+        points: Tensor,
+        link_rot: Tensor | None = None,
+        link_pos: Tensor | None = None,
+    ) -> Tensor:
         """Signed distance (negative inside) of ``points (B|·, P, 3)`` to the hand, ``(B, P)``."""
         if link_rot is None or link_pos is None:
             link_rot, link_pos = self.forward_kinematics(pose)
         return hand_signed_distance(self.geom_set, link_rot, link_pos, points)
 
-    def penetration_depth(self, pose: Tensor, points: Tensor, link_rot: Tensor | None = None,
-                          link_pos: Tensor | None = None) -> Tensor:
+    def penetration_depth(
+        self,
+        pose: Tensor,
+        points: Tensor,
+        link_rot: Tensor | None = None,
+        link_pos: Tensor | None = None,
+    ) -> Tensor:
         """``max(0, −signed distance)`` per point ``(B, P)``, cheap for energies (sparse)."""
         if link_rot is None or link_pos is None:
             link_rot, link_pos = self.forward_kinematics(pose)
@@ -177,8 +201,9 @@ class HandModel:
 
         def at_open(centers: np.ndarray, links: np.ndarray) -> np.ndarray:
             rot, pos = forward_kinematics(self._tree64, open_pose)
-            return transform_link_points(rot, pos, torch.as_tensor(links),
-                                         torch.as_tensor(centers))[0].numpy()
+            return transform_link_points(
+                rot, pos, torch.as_tensor(links), torch.as_tensor(centers)
+            )[0].numpy()
 
         kp = build_keypoints(self.geoms, self.tree.parent, self.excluded_pairs, at_open)
         return kp.to(self.dtype, self.device)
@@ -190,8 +215,9 @@ class HandModel:
         return pose
 
     @staticmethod
-    def points_to_frame(link_rot: Tensor, link_pos: Tensor, link_index: Tensor,
-                        points_link: Tensor) -> Tensor:
+    def points_to_frame(
+        link_rot: Tensor, link_pos: Tensor, link_index: Tensor, points_link: Tensor
+    ) -> Tensor:
         """Link-frame points ``(P, 3)`` → ``(B, P, 3)`` in the pose frame."""
         return transform_link_points(link_rot, link_pos, link_index, points_link)
 
@@ -213,8 +239,12 @@ def load_hand_mjmodel(spec: HandSpec, floating_base: bool = False):
     return compile_spec(mj_spec, f"{spec.menagerie_name}/{spec.entry}")
 
 
-def load_hand(name: str = "allegro", dtype: torch.dtype = torch.float64,
-              device: torch.device | str = "cpu", candidate_seed: int = 0) -> HandModel:
+def load_hand(
+    name: str = "allegro",
+    dtype: torch.dtype = torch.float64,
+    device: torch.device | str = "cpu",
+    candidate_seed: int = 0,
+) -> HandModel:
     """Load a hand by short name (``allegro``, ``leap``, ``shadow``)."""
     spec = get_hand_spec(name)
     return HandModel(spec, load_hand_mjmodel(spec), dtype, device, candidate_seed)
@@ -222,5 +252,10 @@ def load_hand(name: str = "allegro", dtype: torch.dtype = torch.float64,
 
 def with_spec(hand: HandModel, **changes) -> HandModel:
     """A hand with some :class:`HandSpec` fields replaced (e.g. candidate counts)."""
-    return HandModel(dataclasses.replace(hand.spec, **changes), hand.mj_model, hand.dtype,
-                     hand.device, hand.candidate_seed)
+    return HandModel(
+        dataclasses.replace(hand.spec, **changes),
+        hand.mj_model,
+        hand.dtype,
+        hand.device,
+        hand.candidate_seed,
+    )
