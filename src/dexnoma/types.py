@@ -63,3 +63,28 @@ class HandPose:
     @property
     def batch_size(self) -> int:
         return int(self.t.shape[0])
+
+
+def push_direction(values) -> tuple[float, float, float]:
+    """A unit push direction ``u_dir`` in the table plane from ``(x, y)``, ``(x, y, z)`` or
+    the string ``"x,y"``. A z component other than 0 or a zero vector is a ``ConfigError``.
+    """
+    from dexnoma.errors import ConfigError
+
+    if isinstance(values, str):
+        try:
+            values = [float(v) for v in values.split(",")]
+        except ValueError:
+            raise ConfigError(f"direction {values!r} is not numbers; use X,Y like 1,0") from None
+    vals = [float(v) for v in values]
+    if len(vals) not in (2, 3):
+        raise ConfigError(f"direction needs 2 values X,Y (got {len(vals)}); e.g. 1,0")
+    if len(vals) == 3 and abs(vals[2]) > 1e-9:
+        raise ConfigError(
+            f"direction must lie in the table plane (z = 0), got z = {vals[2]}; give X,Y only"
+        )
+    x, y = vals[0], vals[1]
+    norm = (x * x + y * y) ** 0.5
+    if not norm > 1e-9 or norm != norm:
+        raise ConfigError("direction must be a non-zero finite vector X,Y; e.g. 1,0")
+    return (x / norm, y / norm, 0.0)

@@ -15,7 +15,7 @@ from typing import Any
 from dexnoma import __version__
 from dexnoma.errors import DexnomaError
 
-_COMMAND_MODULES = ("dexnoma.cli.objects",)
+_COMMAND_MODULES = ("dexnoma.cli.objects", "dexnoma.cli.synthesize")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -22,7 +22,7 @@ import trimesh
 
 from dexnoma.errors import ConfigError, MeshError
 
-Pose = Literal["stable", "keep"] | int
+Pose = Literal["stable", "keep", "auto"] | int
 
 
 @dataclass(frozen=True)
@@ -159,11 +159,16 @@ def normalize_mesh(mesh: trimesh.Trimesh, pose: Pose = "stable") -> Normalized:
 
     ``pose``: ``"stable"`` rests it in its most probable stable pose; an int ``k`` in its
     k-th most probable one; ``"keep"`` keeps the input orientation (for meshes authored
-    z-up, resting on their base) and raises ``MeshError`` if it does not rest stably.
+    z-up, resting on their base) and raises ``MeshError`` if it does not rest stably;
+    ``"auto"`` keeps the input orientation when it rests stably and otherwise takes the
+    most probable stable pose (what the pipeline commands use, so that a bottle authored
+    standing stays standing).
     For stable poses the yaw is canonical: the minimum-area xy rectangle is axis-aligned
     with its long side along x. Then min z = 0 and the xy bounding-box centre is 0.
     """
     probability: float | None = None
+    if pose == "auto":
+        pose = "keep" if rests_stably(mesh) else "stable"
     if pose == "keep":
         T_rot = np.eye(4)
     elif pose == "stable" or (isinstance(pose, int | np.integer) and not isinstance(pose, bool)):
@@ -177,7 +182,9 @@ def normalize_mesh(mesh: trimesh.Trimesh, pose: Pose = "stable") -> Normalized:
         rotated.apply_transform(T_rot)
         T_rot = _yaw_alignment(rotated) @ T_rot
     else:
-        raise ConfigError(f"pose must be 'stable', 'keep' or a stable pose index, got {pose!r}")
+        raise ConfigError(
+            f"pose must be 'stable', 'keep', 'auto' or a stable pose index, got {pose!r}"
+        )
 
     placed = mesh.copy()
     placed.apply_transform(T_rot)

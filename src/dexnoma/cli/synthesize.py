@@ -1,0 +1,142 @@
+"""``dexnoma synthesize MESH --task push|pull|grasp --direction X,Y --n N --out F``."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from dexnoma.cli import print_json
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("synthesize", help="energy-optimised hand poses for one object")
+    p.add_argument("mesh", metavar="MESH", help="object mesh (OBJ/STL/PLY/OFF/GLB), metres")
+    p.add_argument("--task", default="push", help="push, pull or grasp (default push)")
+    p.add_argument(
+        "--direction", default="1,0", help="push direction X,Y in the object frame (default 1,0)"
+    )
+    p.add_argument("--n", type=int, default=256, help="number of poses (default 256)")
+    p.add_argument("--iters", type=int, default=2000, help="optimiser steps (default 2000)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--hand", default="allegro", help="allegro, leap or shadow")
+    p.add_argument("--batch-size", type=int, default=512, help="poses optimised together")
+    p.add_argument(
+        "--scale", type=float, default=1.0, help="multiply the mesh first (0.001: mm to m)"
+    )
+    p.add_argument(
+        "--pose",
+        default="auto",
+        help="object resting pose: auto, stable, keep or a stable-pose index (default auto)",
+    )
+    p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--out", required=True, help="output pose file (.npz)")
+    p.add_argument("--json", action="store_true", help="print one JSON summary line")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from dexnoma.errors import ConfigError
+    from dexnoma.objects.load import load_object
+    from dexnoma.posefile import PoseFile, object_reference, save_poses
+    from dexnoma.synthesis.optimizer import OptimizerConfig
+    from dexnoma.synthesis.run import SynthesisConfig, palm_alignment_deg, synthesize
+    from dexnoma.types import push_direction
+
+    if args.device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ConfigError("--device cuda but no CUDA device is available; use --device cpu")
+    u = push_direction(args.direction)
+    config = SynthesisConfig(
+        task=args.task,
+        direction=(u[0], u[1]),
+        n=args.n,
+        hand=args.hand,
+        seed=args.seed,
+        batch_size=args.batch_size,
+        device=args.device,
+        optimizer=OptimizerConfig(iterations=args.iters),
+    )
+    config.validate()
+    mesh, T_obj_input = load_object(args.mesh, scale=args.scale, pose=_pose_arg(args.pose))
+    t0 = time.perf_counter()
+
+    def progress(done: int) -> None:
+        sys.stderr.write(f"\rsynthesize: {done}/{config.n} poses, {time.perf_counter() - t0:.0f} s")
+        sys.stderr.flush()
+
+    result = synthesize(mesh, config, progress=progress)
+    sys.stderr.write("\n")
+    from dexnoma.hand.model import load_hand
+
+    labels: dict[str, np.ndarray] = {"energy": result.energy, "contact_idx": result.contact_idx}
+    labels.update({f"energy_{k}": v for k, v in result.terms.items()})
+    cfg = config.to_dict()
+    cfg.update(
+        mesh_scale=args.scale, object_pose=args.pose, T_obj_input=np.asarray(T_obj_input).tolist()
+    )
+    hand = load_hand(args.hand)
+    out = save_poses(
+        args.out,
+        PoseFile(
+            poses=result.poses,
+            frame="object",
+            task=args.task,
+            direction=(u[0], u[1]),
+            hand=args.hand,
+            joint_names=hand.joint_names,
+            object=object_reference(args.mesh),
+            config=cfg,
+            labels=labels,
+        ),
+    )
+    history = np.asarray(result.energy_history[0])
+    Path(str(out) + ".json").write_text(
+        json.dumps(
+            {
+                "config": cfg,
+                "energy_history_first_batch": history.tolist(),
+                "acceptance_history_first_batch": result.acceptance_history[0],
+            },
+            indent=1,
+        )
+    )
+    summary = {
+        "out": str(out),
+        "task": args.task,
+        "num_poses": int(len(result.poses)),
+        "iterations": args.iters,
+        "seconds": round(result.seconds, 3),
+        "poses_per_second": round(len(result.poses) / max(result.seconds, 1e-9), 3),
+        "pose_iterations_per_second": round(
+            len(result.poses) * args.iters / max(result.seconds, 1e-9), 1
+        ),
+        "energy_mean": float(np.mean(result.energy)),
+        "energy_median": float(np.median(result.energy)),
+        "energy_min": float(np.min(result.energy)),
+        "energy_terms_mean": {k: float(np.mean(v)) for k, v in result.terms.items()},
+        "energy_initial_mean": float(history[0]),
+    }
+    if args.task != "grasp":
+        summary["palm_alignment_deg_median"] = float(
+            np.median(palm_alignment_deg(hand, result.poses, u))
+        )
+    if args.json:
+        print_json(summary)
+    else:
+        sys.stdout.write(
+            f"wrote {summary['num_poses']} {args.task} poses to {out} in "
+            f"{summary['seconds']:.1f} s; energy {summary['energy_initial_mean']:.1f}"
+            f" → {summary['energy_mean']:.1f} (mean)\n"
+        )
+    return 0
+
+
+def _pose_arg(value: str):
+    return int(value) if value.lstrip("-").isdigit() else value

@@ -1,0 +1,1 @@
+"""Pose synthesis: contact-guided energy (paper Eq. 1–2) and the annealed optimiser."""

@@ -1,0 +1,185 @@
+"""The composed energy E (paper Eq. 1) for a batch of hand poses against one object.
+
+    E = w_fc E_fc + w_dis E_dis + w_joints E_joints
+        + w_pen (E_pen_hand_in_object + E_pen_object_in_hand) + w_tpen E_tpen + w_spen E_spen
+        + w_dir E_dir + w_arm E_arm + w_ff E_ff + w_fp E_fp
+
+Weights default to paper Table III; w_dir and w_arm (not given in the paper) are ours, see
+``docs/synthesis.md``. Everything is in the object frame; the table is z = 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from dexnoma.hand.model import HandModel
+from dexnoma.synthesis import terms
+
+SDFFn = Callable[[Tensor], Tensor]
+"""Signed distance to the object (positive outside), ``(..., 3) → (...)``, differentiable."""
+
+
+@dataclass(frozen=True)
+class EnergyWeights:
+    """Table III (w_fc … w_tpen) plus the two DexNoMa terms."""
+
+    fc: float = 0.5
+    dis: float = 500.0
+    pen: float = 300.0
+    spen: float = 100.0
+    joints: float = 1.0
+    ff: float = 3.0
+    fp: float = 0.0
+    tpen: float = 100.0
+    dir: float = 20.0
+    arm: float = 20.0
+
+
+@dataclass(frozen=True)
+class EnergyConfig:
+    """Term weights and geometric parameters of the energy.
+
+    ``standoff``: target signed distance of the selected contacts (m); a pre-contact pose
+    hovers just off the surface so that it does not start in penetration.
+    ``contact_min_separation``: δ of the contact-spread term E_ff (m).
+    ``num_hand_points`` / ``num_object_points``: surface samples for the penetration terms.
+    """
+
+    weights: EnergyWeights = EnergyWeights()
+    standoff: float = 0.002
+    contact_min_separation: float = 0.02
+    num_hand_points: int = 512
+    num_object_points: int = 512
+    use_direction: bool = True
+
+
+@dataclass(frozen=True)
+class ObjectGeometry:
+    """What the energy needs of an object, in the object frame.
+
+    ``sdf``: signed distance (positive outside); ``surface_points (P, 3)``;
+    ``center (3,)``: torque reference (centre of mass).
+    """
+
+    sdf: SDFFn
+    surface_points: Tensor
+    center: Tensor
+
+
+TERM_NAMES = (
+    "fc",
+    "dis",
+    "joints",
+    "pen_hand_in_object",
+    "pen_object_in_hand",
+    "tpen",
+    "spen",
+    "dir",
+    "arm",
+    "ff",
+    "fp",
+)
+
+
+def sdf_with_normals(sdf: SDFFn, points: Tensor) -> tuple[Tensor, Tensor]:
+    """Signed distance and outward unit normal ``∇d/‖∇d‖`` at ``points (..., 3)``.
+
+    The normal stays differentiable w.r.t. the points (second derivatives of the SDF).
+    """
+    with torch.enable_grad():
+        p = points if points.requires_grad else points.detach().requires_grad_(True)
+        d = sdf(p)
+        (grad,) = torch.autograd.grad(
+            d.sum(), p, create_graph=torch.is_grad_enabled() or points.requires_grad
+        )
+    if not points.requires_grad:
+        d, grad = d.detach(), grad.detach()
+    return d, grad / grad.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+
+
+class Energy:
+    """Evaluates E and its per-term breakdown for ``(B, D)`` poses and ``(B, n)`` contacts."""
+
+    def __init__(
+        self,
+        hand: HandModel,
+        obj: ObjectGeometry,
+        u_dir: Tensor | None,
+        config: EnergyConfig = EnergyConfig(),
+        seed: int = 0,
+    ) -> None:
+        self.hand, self.obj, self.config = hand, obj, config
+        self.u_dir = None if u_dir is None else u_dir.to(hand.dtype)
+        self.candidates = hand.contact_candidates()
+        self.hand_points = hand.surface_points(config.num_hand_points, seed=seed)
+        self.keypoints = hand.self_penetration_keypoints
+        n_obj = obj.surface_points.shape[0]
+        gen = torch.Generator().manual_seed(seed)
+        pick = torch.randperm(n_obj, generator=gen)[: config.num_object_points]
+        self.object_points = obj.surface_points[pick].to(hand.dtype)
+        self.palm_center_local = _palm_center(hand)
+
+    def terms(self, pose: Tensor, contact_idx: Tensor) -> dict[str, Tensor]:
+        """Every term, unweighted, ``{name: (B,)}``."""
+        hand, cfg = self.hand, self.config
+        rot, pos = hand.forward_kinematics(pose)
+        b = torch.arange(pose.shape[0], device=pose.device)[:, None]
+        link = self.candidates.link[contact_idx]  # (B, n)
+        x = (rot[b, link] @ self.candidates.points[contact_idx][..., None]).squeeze(-1)
+        x = x + pos[b, link]  # (B, n, 3) contact points, object frame
+        d_contact, n_contact = sdf_with_normals(self.obj.sdf, x)
+        hp = hand.points_to_frame(rot, pos, self.hand_points.link, self.hand_points.points)
+        kp = hand.points_to_frame(rot, pos, self.keypoints.link, self.keypoints.centers)
+        v_palm = hand.palm_normal(pose, rot)
+        palm_center = pos[:, hand.palm_index] + rot[:, hand.palm_index] @ self.palm_center_local
+        out = {
+            "fc": terms.force_closure(x, n_contact, self.obj.center.to(x)),
+            "dis": terms.contact_distance(d_contact, cfg.standoff),
+            "joints": terms.joint_limits(pose[:, 9:], hand.joint_lower, hand.joint_upper),
+            "pen_hand_in_object": terms.hand_in_object(self.obj.sdf(hp)),
+            "pen_object_in_hand": hand.penetration_depth(pose, self.object_points, rot, pos).sum(
+                -1
+            ),
+            "tpen": terms.table_penetration(hp[..., 2]),
+            "spen": terms.self_penetration(kp, self.keypoints.radii, self.keypoints.pairs),
+            "ff": terms.contact_spread(x, cfg.contact_min_separation),
+            "fp": terms.palm_to_contact(x, palm_center),
+        }
+        if cfg.use_direction and self.u_dir is not None:
+            out["dir"] = terms.direction(v_palm, self.u_dir)
+            out["arm"] = terms.arm(v_palm)
+        else:
+            zero = torch.zeros_like(out["fc"])
+            out["dir"], out["arm"] = zero, zero
+        return out
+
+    def total(self, parts: dict[str, Tensor]) -> Tensor:
+        """Weighted sum ``(B,)`` of :meth:`terms`."""
+        w = self.config.weights
+        return (
+            w.fc * parts["fc"]
+            + w.dis * parts["dis"]
+            + w.joints * parts["joints"]
+            + w.pen * (parts["pen_hand_in_object"] + parts["pen_object_in_hand"])
+            + w.tpen * parts["tpen"]
+            + w.spen * parts["spen"]
+            + w.dir * parts["dir"]
+            + w.arm * parts["arm"]
+            + w.ff * parts["ff"]
+            + w.fp * parts["fp"]
+        )
+
+    def __call__(self, pose: Tensor, contact_idx: Tensor) -> tuple[Tensor, dict[str, Tensor]]:
+        parts = self.terms(pose, contact_idx)
+        return self.total(parts), parts
+
+
+def _palm_center(hand: HandModel) -> Tensor:
+    """Centre of the palm's collision geometry, palm frame ``(3,)``."""
+    geoms = [g for g in hand.geoms if g.link == hand.palm_index]
+    centers = torch.stack([torch.as_tensor(g.pos) for g in geoms]).mean(0)
+    return centers.to(dtype=hand.dtype, device=hand.device)

@@ -1,0 +1,95 @@
+"""The energy terms of paper Eq. 1–2, one pure function each, one value per pose.
+
+Every function takes tensors already expressed in the **object frame** (metres) and
+returns ``(B,)``. Composition with the hand and the object lives in ``energy.py``.
+
+Shapes: ``B`` poses, ``n`` selected contacts per pose, ``P`` points.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+
+def force_closure(contact_points: Tensor, contact_normals: Tensor, center: Tensor) -> Tensor:
+    """E_fc = ‖Σ_i n_i‖² + ‖Σ_i (x_i − c) × n_i‖² (Liu et al. 2022, as in DexGraspNet).
+
+    Args:
+        contact_points ``(B, n, 3)``: selected contact points x_i on the hand.
+        contact_normals ``(B, n, 3)``: object surface normals n_i at x_i (unit, outward).
+        center ``(3,)``: the torque reference point c (the object's centre of mass).
+
+    Units: forces are unit normals (dimensionless), torques have metres (arms of a few
+    cm), so the torque part is ~1e-3 of the force part; this is the scale DexGraspNet and
+    the paper's weights were tuned with.
+    """
+    force = contact_normals.sum(dim=1)
+    torque = torch.cross(contact_points - center, contact_normals, dim=-1).sum(dim=1)
+    return force.square().sum(-1) + torque.square().sum(-1)
+
+
+def contact_distance(contact_sdf: Tensor, standoff: float) -> Tensor:
+    """E_dis = Σ_i |d(x_i) − standoff|: the selected contacts sit ``standoff`` m off the
+    surface (a *pre*-contact pose). ``contact_sdf (B, n)`` → ``(B,)``."""
+    return (contact_sdf - standoff).abs().sum(-1)
+
+
+def joint_limits(q: Tensor, lower: Tensor, upper: Tensor) -> Tensor:
+    """E_joints = Σ_j max(0, q_j − upper_j) + max(0, lower_j − q_j). ``q (B, J)``."""
+    return ((q - upper).clamp_min(0) + (lower - q).clamp_min(0)).sum(-1)
+
+
+def hand_in_object(object_sdf_at_hand: Tensor) -> Tensor:
+    """Σ_p max(0, −d_obj(p)) over hand surface points. ``(B, P)`` → ``(B,)``."""
+    return (-object_sdf_at_hand).clamp_min(0).sum(-1)
+
+
+def object_in_hand(hand_sdf_at_object: Tensor) -> Tensor:
+    """Σ_p max(0, −d_hand(p)) over object surface points. ``(B, P)`` → ``(B,)``.
+
+    The energy evaluates the same sum sparsely with ``HandModel.penetration_depth``.
+    """
+    return (-hand_sdf_at_object).clamp_min(0).sum(-1)
+
+
+def table_penetration(hand_points_z: Tensor, table_z: float = 0.0) -> Tensor:
+    """E_tpen = Σ_p max(0, table_z − z_p) over hand surface points. ``(B, P)`` → ``(B,)``."""
+    return (table_z - hand_points_z).clamp_min(0).sum(-1)
+
+
+def self_penetration(centers: Tensor, radii: Tensor, pairs: Tensor) -> Tensor:
+    """E_spen = Σ_pairs max(0, r_i + r_j − ‖c_i − c_j‖).
+
+    ``centers (B, K, 3)``, ``radii (K,)``, ``pairs (M, 2)`` → ``(B,)``.
+    """
+    gap = (centers[:, pairs[:, 0]] - centers[:, pairs[:, 1]]).norm(dim=-1)
+    return (radii[pairs].sum(-1) - gap).clamp_min(0).sum(-1)
+
+
+def direction(palm_normal: Tensor, u_dir: Tensor) -> Tensor:
+    """E_dir = −cos(u_dir, v_palm) (paper Eq. 2). ``palm_normal (B, 3)``, ``u_dir (3,)``."""
+    cos = (palm_normal * u_dir).sum(-1) / (palm_normal.norm(dim=-1) * u_dir.norm()).clamp_min(1e-12)
+    return -cos
+
+
+def arm(palm_normal: Tensor) -> Tensor:
+    """E_arm = max(0, (v_palm)_z) (paper Eq. 2): a palm facing up needs the arm below it."""
+    return palm_normal[:, 2].clamp_min(0)
+
+
+def contact_spread(contact_points: Tensor, min_separation: float) -> Tensor:
+    """E_ff (Get a Grip's contact spread): Σ_{i<j} max(0, δ − ‖x_i − x_j‖) — selected
+    contacts closer than δ are pushed apart. ``(B, n, 3)`` → ``(B,)``."""
+    n = contact_points.shape[1]
+    i, j = torch.triu_indices(n, n, offset=1, device=contact_points.device)
+    gap = (contact_points[:, i] - contact_points[:, j]).norm(dim=-1)
+    return (min_separation - gap).clamp_min(0).sum(-1)
+
+
+def palm_to_contact(contact_points: Tensor, palm_center: Tensor) -> Tensor:
+    """E_fp (Get a Grip's palm-to-contact distance): mean ‖x_i − palm centre‖.
+
+    ``contact_points (B, n, 3)``, ``palm_center (B, 3)`` → ``(B,)``.
+    """
+    return (contact_points - palm_center[:, None]).norm(dim=-1).mean(-1)

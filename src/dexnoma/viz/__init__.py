@@ -1,0 +1,1 @@
+"""Renders, plots and viewers. Nothing in the library imports ``viz``."""

@@ -1,0 +1,92 @@
+"""Each energy term: shape, an analytic value on simple geometry, float64 gradients."""
+
+import math
+
+import pytest
+import torch
+
+from dexnoma.synthesis import terms
+
+f64 = torch.float64
+
+
+def _sphere_contacts(r: float = 0.05):
+    x = torch.tensor([[r, 0, 0], [-r, 0, 0], [0, r, 0], [0, -r, 0]], dtype=f64)[None]
+    return x, x / r
+
+
+def test_force_closure_symmetric_grasp_on_sphere_is_zero():
+    x, n = _sphere_contacts()
+    e = terms.force_closure(x, n, torch.zeros(3, dtype=f64))
+    assert e.shape == (1,)
+    assert e.item() == pytest.approx(0.0, abs=1e-15)
+
+
+def test_force_closure_one_sided_contacts():
+    x = torch.tensor([[[-0.05, 0.01, 0.0], [-0.05, -0.01, 0.0]]], dtype=f64)
+    n = torch.tensor([[[-1.0, 0, 0], [-1.0, 0, 0]]], dtype=f64)
+    # forces add up to (-2, 0, 0); torques (0.01 ẑ and -0.01 ẑ) cancel
+    assert terms.force_closure(x, n, torch.zeros(3, dtype=f64)).item() == pytest.approx(4.0)
+    # about a shifted centre the torques still cancel (same normal, offsets in y sum to 0)
+    c = torch.tensor([0.0, 0.0, 0.02], dtype=f64)
+    torque = torch.cross(x[0] - c, n[0], dim=-1).sum(0)
+    expected = 4.0 + float(torque.square().sum())
+    assert terms.force_closure(x, n, c).item() == pytest.approx(expected)
+
+
+def test_force_closure_gradient():
+    x = torch.randn(3, 4, 3, dtype=f64, requires_grad=True)
+    n = torch.nn.functional.normalize(torch.randn(3, 4, 3, dtype=f64), dim=-1).requires_grad_()
+    c = torch.randn(3, dtype=f64)
+    assert torch.autograd.gradcheck(lambda a, b: terms.force_closure(a, b, c), (x, n))
+
+
+def test_contact_distance_standoff():
+    r, standoff = 0.05, 0.002
+    d = torch.tensor([[standoff, standoff + 0.01, standoff - 0.003]], dtype=f64)
+    assert terms.contact_distance(d, standoff).item() == pytest.approx(0.013)
+    dd = torch.randn(2, 4, dtype=f64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda a: terms.contact_distance(a, standoff), (dd,))
+    _ = r
+
+
+def test_joint_limits():
+    lower = torch.tensor([-1.0, 0.0], dtype=f64)
+    upper = torch.tensor([1.0, 0.5], dtype=f64)
+    q = torch.tensor([[0.0, 0.2], [1.5, -0.25]], dtype=f64)
+    assert torch.allclose(terms.joint_limits(q, lower, upper), torch.tensor([0.0, 0.75], dtype=f64))
+
+
+def test_penetration_terms():
+    sdf_vals = torch.tensor([[0.01, -0.002, -0.003]], dtype=f64)
+    assert terms.hand_in_object(sdf_vals).item() == pytest.approx(0.005)
+    assert terms.object_in_hand(sdf_vals).item() == pytest.approx(0.005)
+    z = torch.tensor([[0.05, -0.01, -0.02, 0.0]], dtype=f64)
+    assert terms.table_penetration(z).item() == pytest.approx(0.03)
+
+
+def test_self_penetration_two_spheres():
+    c = torch.tensor([[[0.0, 0, 0], [0.015, 0, 0], [0.5, 0, 0]]], dtype=f64, requires_grad=True)
+    radii = torch.tensor([0.01, 0.01, 0.01], dtype=f64)
+    pairs = torch.tensor([[0, 1], [0, 2]])
+    assert terms.self_penetration(c, radii, pairs).item() == pytest.approx(0.005)
+    assert torch.autograd.gradcheck(lambda a: terms.self_penetration(a, radii, pairs), (c,))
+
+
+def test_direction_and_arm_eq2():
+    u = torch.tensor([1.0, 0.0, 0.0], dtype=f64)
+    v = torch.tensor([[1.0, 0, 0], [0, 1.0, 0], [-2.0, 0, 0], [1.0, 0, 1.0]], dtype=f64)
+    assert torch.allclose(
+        terms.direction(v, u), torch.tensor([-1.0, 0.0, 1.0, -1 / math.sqrt(2)], dtype=f64)
+    )
+    assert torch.allclose(terms.arm(v), torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=f64))
+    vv = torch.randn(4, 3, dtype=f64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda a: terms.direction(a, u), (vv,))
+
+
+def test_contact_spread_and_palm_distance():
+    x = torch.tensor([[[0.0, 0, 0], [0.01, 0, 0], [0.1, 0, 0]]], dtype=f64)
+    # only the first pair is closer than 2 cm: 0.02 - 0.01
+    assert terms.contact_spread(x, 0.02).item() == pytest.approx(0.01)
+    palm = torch.zeros(1, 3, dtype=f64)
+    assert terms.palm_to_contact(x, palm).item() == pytest.approx(0.11 / 3)
