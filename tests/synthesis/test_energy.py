@@ -2,12 +2,11 @@
 
 import pytest
 import torch
+from synthesis_fixtures import CENTER, RADIUS, sphere_object
 
 from dexnoma.hand import load_hand
 from dexnoma.synthesis.energy import TERM_NAMES, Energy, EnergyConfig, sdf_with_normals
 from dexnoma.synthesis.init import hand_frame_axes, push_init
-
-from synthesis_fixtures import CENTER, RADIUS, sphere_object
 
 f64 = torch.float64
 
