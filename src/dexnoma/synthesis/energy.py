@@ -53,7 +53,7 @@ class EnergyConfig:
     standoff: float = 0.002
     contact_min_separation: float = 0.02
     num_hand_points: int = 512
-    num_object_points: int = 512
+    num_object_points: int = 256
     use_direction: bool = True
 
 
@@ -85,20 +85,25 @@ TERM_NAMES = (
 )
 
 
-def sdf_with_normals(sdf: SDFFn, points: Tensor) -> tuple[Tensor, Tensor]:
-    """Signed distance and outward unit normal ``∇d/‖∇d‖`` at ``points (..., 3)``.
+NORMAL_STEP = 1e-3
+"""Central-difference step (m) for contact normals: about the SDF grid spacing."""
 
-    The normal stays differentiable w.r.t. the points (second derivatives of the SDF).
+
+def sdf_with_normals(sdf: SDFFn, points: Tensor, h: float = NORMAL_STEP) -> tuple[Tensor, Tensor]:
+    """Signed distance and outward unit normal at ``points (..., 3)``.
+
+    The normal is the normalised central difference of the SDF with step ``h``: on a
+    trilinear grid it is the cell-averaged gradient, and it is differentiable w.r.t. the
+    points with first-order autograd only (no double backward through the SDF).
     """
-    with torch.enable_grad():
-        p = points if points.requires_grad else points.detach().requires_grad_(True)
-        d = sdf(p)
-        (grad,) = torch.autograd.grad(
-            d.sum(), p, create_graph=torch.is_grad_enabled() or points.requires_grad
-        )
-    if not points.requires_grad:
-        d, grad = d.detach(), grad.detach()
-    return d, grad / grad.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    offsets = h * torch.eye(3, dtype=points.dtype, device=points.device)
+    probe = torch.cat(
+        [points[..., None, :], points[..., None, :] + offsets, points[..., None, :] - offsets],
+        dim=-2,
+    )  # (..., 7, 3)
+    values = sdf(probe)
+    grad = (values[..., 1:4] - values[..., 4:7]) / (2 * h)
+    return values[..., 0], grad / grad.norm(dim=-1, keepdim=True).clamp_min(1e-9)
 
 
 class Energy:

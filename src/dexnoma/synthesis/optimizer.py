@@ -68,6 +68,9 @@ def _energy_and_grad(energy: EnergyFn, pose: Tensor, idx: Tensor):
     p = pose.detach().requires_grad_(True)
     e, parts = energy(p, idx)
     (grad,) = torch.autograd.grad(e.sum(), p)
+    # one non-finite pose must not poison the batch-shared RMSProp statistics; its
+    # proposal is rejected anyway (a NaN energy never passes the Metropolis test)
+    grad = torch.nan_to_num(grad, nan=0.0, posinf=0.0, neginf=0.0)
     return e.detach(), {k: v.detach() for k, v in parts.items()}, grad
 
 

@@ -61,10 +61,15 @@ def table_penetration(hand_points_z: Tensor, table_z: float = 0.0) -> Tensor:
 def self_penetration(centers: Tensor, radii: Tensor, pairs: Tensor) -> Tensor:
     """E_spen = Σ_pairs max(0, r_i + r_j − ‖c_i − c_j‖).
 
-    ``centers (B, K, 3)``, ``radii (K,)``, ``pairs (M, 2)`` → ``(B,)``.
+    ``centers (B, K, 3)``, ``radii (K,)``, ``pairs (M, 2)`` → ``(B,)``. Computed densely
+    with ``cdist`` and a pair mask: faster forward and backward than gathering M pairs.
     """
-    gap = (centers[:, pairs[:, 0]] - centers[:, pairs[:, 1]]).norm(dim=-1)
-    return (radii[pairs].sum(-1) - gap).clamp_min(0).sum(-1)
+    k = centers.shape[1]
+    mask = torch.zeros(k, k, dtype=centers.dtype, device=centers.device)
+    mask[pairs[:, 0], pairs[:, 1]] = 1.0
+    reach = radii[:, None] + radii[None, :]
+    gap = torch.cdist(centers, centers)
+    return ((reach - gap).clamp_min(0) * mask).sum(dim=(-1, -2))
 
 
 def direction(palm_normal: Tensor, u_dir: Tensor) -> Tensor:
