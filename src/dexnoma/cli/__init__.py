@@ -15,7 +15,12 @@ from typing import Any
 from dexnoma import __version__
 from dexnoma.errors import DexnomaError
 
-_COMMAND_MODULES = ("dexnoma.cli.objects", "dexnoma.cli.synthesize")
+_COMMAND_MODULES = (
+    "dexnoma.cli.objects",
+    "dexnoma.cli.synthesize",
+    "dexnoma.cli.validate",
+    "dexnoma.cli.generate",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

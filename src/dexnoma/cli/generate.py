@@ -1,0 +1,71 @@
+"""``dexnoma generate`` and ``dexnoma dataset stats`` (wiring only)."""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from dexnoma.cli import print_json
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser("generate", help="resumable dataset generation (local or Ray)")
+    p.add_argument("--objects", required=True,
+                   help="folder of meshes, or procedural:N[:SEED] for built-in objects")
+    p.add_argument("--out", required=True, help="dataset folder (re-run to resume)")
+    p.add_argument("--directions", type=int, default=8, help="directions per object (8)")
+    p.add_argument("--scales", default="1", help="comma-separated object scales (1)")
+    p.add_argument("--poses", type=int, default=64, help="optimised poses per unit (64)")
+    p.add_argument("--iters", type=int, default=500, help="optimiser steps per unit (500)")
+    p.add_argument("--no-augment", action="store_true", help="skip Halton augmentation")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--backend", default="local", help="local (process pool) or ray")
+    p.add_argument("--workers", type=int, default=None, help="parallel units (all cores)")
+    p.add_argument("--ray-address", default=None, help="an existing Ray cluster")
+    p.add_argument("--json", action="store_true", help="print one JSON summary line")
+    p.set_defaults(func=_generate)
+
+    d = subparsers.add_parser("dataset", help="dataset tools")
+    d.set_defaults(func=lambda args: (d.print_help(sys.stderr), 2)[1])
+    sub = d.add_subparsers(dest="dataset_command", metavar="SUBCOMMAND")
+    s = sub.add_parser("stats", help="joint histograms, per-object counts, success rates")
+    s.add_argument("dataset", metavar="DATASET")
+    s.add_argument("--out", required=True, help="folder for PNG plots and stats.json")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=_stats)
+
+
+def _generate(args) -> int:
+    from dexnoma.data.pipeline import GenerateConfig
+    from dexnoma.data.runner import generate
+    from dexnoma.errors import ConfigError
+
+    try:
+        scales = tuple(float(x) for x in args.scales.split(","))
+    except ValueError:
+        raise ConfigError(f"--scales {args.scales!r}: use comma-separated numbers") from None
+    if args.poses < 1 or args.iters < 0:
+        raise ConfigError("--poses must be >= 1 and --iters >= 0")
+    config = GenerateConfig(directions=args.directions, scales=scales, seed=args.seed,
+                            poses_per_unit=args.poses, iterations=args.iters,
+                            augment=not args.no_augment)
+    summary = generate(args.objects, args.out, config, backend=args.backend,
+                       workers=args.workers, ray_address=args.ray_address)
+    if args.json:
+        print_json(summary)
+    else:
+        sys.stdout.write(f"{summary['num_poses']} successful poses from {summary['num_units']} "
+                         f"units in {summary['out']} ({summary['seconds']:.0f} s)\n")
+    return 0
+
+
+def _stats(args) -> int:
+    from dexnoma.data.stats import dataset_stats
+
+    summary = dataset_stats(args.dataset, args.out)
+    if args.json:
+        print_json(summary)
+    else:
+        sys.stdout.write(f"{summary['num_poses']} poses over {summary['num_objects']} objects; "
+                         f"plots in {args.out}\n")
+    return 0

@@ -1,0 +1,66 @@
+"""Execution backends for work units: in-process, a local process pool, or Ray.
+
+Every backend runs :func:`dexnoma.data.pipeline.run_unit` and hands finished shards back to
+the driver *as they complete*; the driver writes each one atomically, so an interruption
+loses at most the units in flight.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Sequence
+
+from dexnoma.data.pipeline import GenerateConfig, run_unit
+from dexnoma.data.shards import Shard
+from dexnoma.data.units import UnitSpec
+from dexnoma.errors import ConfigError
+
+BACKENDS = ("local", "ray")
+UnitFn = Callable[[UnitSpec, GenerateConfig], Shard]
+
+
+def run_local(units: Sequence[UnitSpec], config: GenerateConfig, workers: int,
+              fn: UnitFn = run_unit) -> Iterator[tuple[UnitSpec, Shard]]:
+    """A process pool of ``workers`` (in-process when 1); yields in completion order."""
+    if workers <= 1:
+        for u in units:
+            yield u, fn(u, config)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    # spawn: forking a process that has initialised torch/OpenMP threads can deadlock
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        pending = {pool.submit(fn, u, config): u for u in units}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                yield pending.pop(f), f.result()
+
+
+def run_ray(units: Sequence[UnitSpec], config: GenerateConfig, workers: int | None,
+            address: str | None = None, fn: UnitFn = run_unit
+            ) -> Iterator[tuple[UnitSpec, Shard]]:
+    """Ray tasks (one CPU each). Without ``address`` Ray starts locally with ``workers`` CPUs;
+    with one it joins that cluster. Shards travel back to the driver, so the workers need
+    no shared filesystem (they do need the object meshes at the same paths)."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--backend ray needs Ray: pip install 'ray>=2.9'") from None
+    started = not ray.is_initialized()
+    if started:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
+                     configure_logging=False)
+    try:
+        remote = ray.remote(num_cpus=1)(fn)
+        pending = {remote.remote(u, config): u for u in units}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                yield pending.pop(ref), ray.get(ref)
+    finally:
+        if started:
+            ray.shutdown()

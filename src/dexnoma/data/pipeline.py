@@ -1,0 +1,129 @@
+"""One work unit: canonicalise, synthesise, validate, augment, encode; returns its shard.
+
+The unit runs single-threaded (parallelism is across units), so the same unit and seed
+give the same shard on any backend.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dexnoma.data.shards import Shard
+from dexnoma.data.units import UnitSpec
+from dexnoma.errors import DexnomaError
+
+GENERATOR_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class GenerateConfig:
+    """The full recipe of a dataset (saved as ``config.json`` in it)."""
+
+    directions: int = 8
+    scales: tuple[float, ...] = (1.0,)
+    seed: int = 0
+    task: str = "push"
+    hand: str = "allegro"
+    poses_per_unit: int = 64
+    iterations: int = 500
+    augment: bool = True
+    bps_cloud_points: int = 4096
+    split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    validate: dict = field(default_factory=dict)  # overrides of ValidateConfig fields
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def rotate_about_z(angle: float) -> np.ndarray:
+    """``(4, 4)`` rotation about z by ``angle`` (rad)."""
+    c, s = math.cos(angle), math.sin(angle)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
+def run_unit(unit: UnitSpec, config: GenerateConfig) -> Shard:
+    """Solve one unit; an object that cannot be loaded gives a shard with ``error`` set."""
+    import torch
+
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    meta = {"unit": dataclasses.asdict(unit), "unit_id": unit.unit_id,
+            "seed": unit.seed(config.seed), "generator_version": GENERATOR_VERSION}
+    try:
+        return _run(unit, config, meta, t0)
+    except DexnomaError as exc:
+        meta.update(error=str(exc), seconds=time.perf_counter() - t0)
+        return Shard({}, meta)
+
+
+def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard:
+    from dexnoma.objects.bps import bps_encode
+    from dexnoma.objects.decompose import convex_decomposition
+    from dexnoma.objects.load import load_object
+    from dexnoma.objects.pointcloud import sample_surface
+    from dexnoma.sim.validate import ObjectSim, ValidateConfig, validate
+    from dexnoma.synthesis.optimizer import OptimizerConfig
+    from dexnoma.synthesis.run import SynthesisConfig, synthesize
+
+    seed = meta["seed"]
+    mesh_obj, _ = load_object(unit.path, scale=unit.scale)
+    parts_obj = convex_decomposition(mesh_obj).parts  # cached by the object-frame mesh
+    T = rotate_about_z(-unit.direction_angle)  # object frame → direction-canonical frame
+    mesh = mesh_obj.copy()
+    mesh.apply_transform(T)
+    parts = [p.copy().apply_transform(T) for p in parts_obj]
+    t_load = time.perf_counter()
+
+    syn = synthesize(mesh, SynthesisConfig(
+        task=config.task, direction=(1.0, 0.0), n=config.poses_per_unit, hand=config.hand,
+        seed=seed, batch_size=config.poses_per_unit,
+        optimizer=OptimizerConfig(iterations=config.iterations)))
+    t_syn = time.perf_counter()
+
+    vcfg = dataclasses.replace(ValidateConfig(hand=config.hand), **config.validate)
+    sim = ObjectSim.from_mesh(mesh, parts, vcfg)
+    report = validate(sim, syn.poses, (1.0, 0.0, 0.0), config.task, workers=1,
+                      augment=config.augment)
+    t_val = time.perf_counter()
+
+    cloud, _ = sample_surface(mesh, config.bps_cloud_points, seed=seed)
+    bps = bps_encode(cloud)
+    labels = report.labels()
+    n_orig, n_all = len(syn.poses), len(report.poses)
+    source = labels["source_index"]
+    origin = np.where(source >= 0, source, np.arange(n_all))  # the optimised pose behind each
+    arrays: dict[str, np.ndarray] = {
+        "pose": report.poses.astype(np.float32),
+        "success": labels["success"],
+        "augmented": labels["augmented"],
+        "source_index": source.astype(np.int32),
+        "reason": labels["reason"],
+        "bps": bps.astype(np.float32),
+        "energy": syn.energy[origin].astype(np.float32),
+    }
+    for name in ("distance_to_target", "rotation_deg", "tilt_deg", "initial_penetration",
+                 "contact_fraction", "sim_time", "wall_time"):
+        arrays[name] = labels[name].astype(np.float32)
+    for name in ("toppled", "hand_table_contact"):
+        arrays[name] = labels[name]
+    arrays["num_hand_object_contacts"] = labels["num_hand_object_contacts"].astype(np.int32)
+    for name, values in syn.terms.items():
+        arrays[f"energy_{name}"] = values[origin].astype(np.float32)
+    summary = report.summary()
+    meta.update(
+        num_optimised=n_orig, num_poses=n_all,
+        num_success=int(arrays["success"].sum()),
+        num_success_optimised=summary["num_success"],
+        num_augment_trials=summary["num_augment_trials"],
+        seconds=time.perf_counter() - t0,
+        seconds_stages={"load": t_load - t0, "synthesis": t_syn - t_load,
+                        "validation": t_val - t_syn, "bps": time.perf_counter() - t_val},
+    )
+    return Shard(arrays, meta)

@@ -1,0 +1,210 @@
+"""Label a batch of poses by simulation, and augment the successes.
+
+sim = ObjectSim.from_mesh(mesh, parts, ValidateConfig())
+report = validate(sim, poses, u_dir, task="push", workers=2, augment=True)
+report.labels()        # success, reason, metrics per pose (originals + kept perturbations)
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import trimesh
+
+from dexnoma.errors import ConfigError
+from dexnoma.sim.augment import AugmentConfig, perturb_pose
+from dexnoma.sim.grasp import GraspConfig, force_scene_config, force_trial, lift_trial
+from dexnoma.sim.parallel import run_trials
+from dexnoma.sim.push import PushConfig, push_trial
+from dexnoma.sim.scene import Scene, SceneConfig, build_scene
+from dexnoma.sim.trial import TrialResult
+
+TASKS = ("push", "pull", "grasp")
+
+
+@dataclass(frozen=True)
+class ValidateConfig:
+    """Everything that decides a label; saved beside the outputs."""
+
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    push: PushConfig = field(default_factory=PushConfig)
+    grasp: GraspConfig = field(default_factory=GraspConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    hand: str = "allegro"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class ObjectSim:
+    """The scenes for one object (the force-test scene is built on first use)."""
+
+    scene: Scene
+    mesh: trimesh.Trimesh
+    parts: tuple[trimesh.Trimesh, ...]
+    config: ValidateConfig
+    _force_scene: Scene | None = None
+
+    @classmethod
+    def from_mesh(
+        cls, mesh: trimesh.Trimesh, parts: Sequence[trimesh.Trimesh], config: ValidateConfig
+    ) -> ObjectSim:
+        scene = build_scene(mesh, parts, config.scene, hand=config.hand)
+        return cls(scene, mesh, tuple(parts), config)
+
+    @property
+    def force_scene(self) -> Scene:
+        if self._force_scene is None:
+            self._force_scene = build_scene(
+                self.mesh, self.parts, force_scene_config(self.config.scene), hand=self.config.hand
+            )
+        return self._force_scene
+
+
+def _grasp_trial(sim: ObjectSim):
+    force_data: dict[int, object] = {}
+
+    def trial(scene: Scene, data, pose) -> TrialResult:
+        key = threading.get_ident()
+        fdata = force_data.get(key)
+        if fdata is None:
+            fdata = force_data[key] = sim.force_scene.make_data()
+        force = force_trial(sim.force_scene, fdata, pose, sim.config.grasp)
+        if not force.success:
+            return force
+        lift = lift_trial(scene, data, pose, sim.config.grasp)
+        lift.wall_time += force.wall_time
+        lift.sim_time += force.sim_time
+        lift.steps += force.steps
+        return lift
+
+    return trial
+
+
+def simulate(
+    sim: ObjectSim,
+    poses: np.ndarray,
+    u_dir,
+    task: str = "push",
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[TrialResult]:
+    """One trial per pose ``(N, D)``: the push test (push, pull) or the grasp tests."""
+    if task not in TASKS:
+        raise ConfigError(f"unknown task {task!r}; valid: {', '.join(TASKS)}")
+    poses = np.asarray(poses, dtype=np.float64)
+    if task == "grasp":
+        trial = _grasp_trial(sim)
+    else:
+        if u_dir is None:
+            raise ConfigError("a push/pull validation needs a direction; pass --direction X,Y")
+        cfg = sim.config.push
+
+        def trial(scene: Scene, data, pose) -> TrialResult:
+            return push_trial(scene, data, pose, u_dir, cfg)
+
+    return run_trials(sim.scene, trial, list(poses), workers, progress)
+
+
+@dataclass
+class ValidationReport:
+    """Originals' results, then the kept perturbations (``source`` = index of the original)."""
+
+    poses: np.ndarray  # (N + A, D)
+    results: list[TrialResult]  # originals (N) then kept augmented (A)
+    source: np.ndarray  # (N + A,) -1 for originals
+    num_original: int
+    num_augment_trials: int
+    seconds: float
+
+    def labels(self) -> dict[str, np.ndarray]:
+        r = self.results
+        return {
+            "success": np.array([x.success for x in r], dtype=bool),
+            "reason": np.array([x.reason for x in r], dtype="<U24"),
+            "final_object_pose": np.array([x.final_object_pose for x in r], dtype=np.float64),
+            "distance_to_target": np.array([x.distance_to_target for x in r]),
+            "displacement": np.array([x.displacement for x in r]),
+            "rotation_deg": np.array([x.rotation_deg for x in r]),
+            "tilt_deg": np.array([x.tilt_deg for x in r]),
+            "toppled": np.array([x.toppled for x in r], dtype=bool),
+            "hand_table_contact": np.array([x.hand_table_contact for x in r], dtype=bool),
+            "initial_penetration": np.array([x.initial_penetration for x in r]),
+            "num_hand_object_contacts": np.array(
+                [x.num_hand_object_contacts for x in r], dtype=np.int64
+            ),
+            "contact_fraction": np.array([x.contact_fraction for x in r]),
+            "sim_time": np.array([x.sim_time for x in r]),
+            "wall_time": np.array([x.wall_time for x in r]),
+            "augmented": self.source >= 0,
+            "source_index": self.source.astype(np.int64),
+        }
+
+    def summary(self) -> dict:
+        orig = self.results[: self.num_original]
+        n = max(1, len(orig))
+        trials = self.num_original + self.num_augment_trials
+        return {
+            "num_poses": self.num_original,
+            "num_success": int(sum(x.success for x in orig)),
+            "success_rate": sum(x.success for x in orig) / n,
+            "failure_reasons": dict(Counter(x.reason for x in orig if not x.success)),
+            "num_augment_trials": self.num_augment_trials,
+            "num_augmented_kept": len(self.results) - self.num_original,
+            "num_trials": trials,
+            "seconds": round(self.seconds, 3),
+            "trials_per_second": round(trials / max(self.seconds, 1e-9), 3),
+        }
+
+
+def validate(
+    sim: ObjectSim,
+    poses: np.ndarray,
+    u_dir,
+    task: str = "push",
+    *,
+    workers: int | None = None,
+    augment: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+) -> ValidationReport:
+    """Simulate every pose; with ``augment``, perturb each success
+    ``config.augment.num_per_pose`` times (stream = the pose's index), re-validate them
+    and keep those that succeed."""
+    t0 = time.perf_counter()
+    poses = np.asarray(poses, dtype=np.float64)
+    results = simulate(sim, poses, u_dir, task, workers, progress)
+    all_poses, source = [poses], [np.full(len(poses), -1)]
+    kept: list[TrialResult] = []
+    n_aug = 0
+    if augment:
+        from dexnoma.hand.model import load_hand
+
+        hand = load_hand(sim.config.hand)
+        lo, hi = hand.joint_lower.numpy(), hand.joint_upper.numpy()
+        cand, parents = [], []
+        for i, r in enumerate(results):
+            if r.success:
+                cand.append(perturb_pose(poses[i], lo, hi, sim.config.augment, stream=i))
+                parents.append(np.full(sim.config.augment.num_per_pose, i))
+        if cand:
+            cand_a, parents_a = np.concatenate(cand), np.concatenate(parents)
+            n_aug = len(cand_a)
+            aug = simulate(sim, cand_a, u_dir, task, workers, progress)
+            ok = np.array([a.success for a in aug], dtype=bool)
+            all_poses.append(cand_a[ok])
+            source.append(parents_a[ok])
+            kept = [a for a in aug if a.success]
+    return ValidationReport(
+        poses=np.concatenate(all_poses),
+        results=list(results) + kept,
+        source=np.concatenate(source),
+        num_original=len(poses),
+        num_augment_trials=n_aug,
+        seconds=time.perf_counter() - t0,
+    )

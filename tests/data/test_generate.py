@@ -1,0 +1,143 @@
+"""Dataset generation: resume, corrupt shards, Ray, splits, schema, bad objects."""
+
+import shutil
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from dexnoma.data.pipeline import GenerateConfig
+from dexnoma.data.runner import generate
+from dexnoma.data.shards import Shard, read_shard, shard_path, write_shard
+from dexnoma.data.store import assign_splits, read_table
+from dexnoma.data.torch_dataset import PoseDataset, retrieval_index
+from dexnoma.errors import ConfigError
+
+CONFIG = GenerateConfig(directions=2, poses_per_unit=4, iterations=15, seed=3)
+
+
+def _tables(path):
+    return read_table(path, "units"), read_table(path, "poses")
+
+
+def _assert_same_dataset(a, b):
+    for ta, tb in zip(_tables(a), _tables(b), strict=True):
+        assert ta.keys() == tb.keys()
+        for k in ta:
+            if k in ("seconds", "wall_time"):  # timings differ run to run
+                continue
+            assert np.array_equal(ta[k], tb[k], equal_nan=ta[k].dtype.kind == "f"), k
+
+
+@pytest.fixture(scope="module")
+def objects_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("objects")
+    trimesh.creation.box(extents=[0.06, 0.08, 0.1]).export(d / "box.obj")
+    trimesh.creation.cylinder(radius=0.03, height=0.12).export(d / "cylinder.obj")
+    (d / "broken.obj").write_text("this is not a mesh\n")
+    return d
+
+
+@pytest.fixture(scope="module")
+def reference(menagerie_root, objects_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds") / "reference"
+    summary = generate(str(objects_dir), out, CONFIG, workers=1, show_progress=False)
+    return out, summary
+
+
+def test_uninterrupted_run_and_bad_object(reference):
+    out, summary = reference
+    assert summary["num_units"] == 6 and summary["failed_objects"] == ["broken"]
+    units, poses = _tables(out)
+    assert units["bps"].shape == (6, 4096)
+    assert poses["pose"].shape[1] == 25
+    assert poses["pose"].shape[0] == units["num_poses"].sum() >= 16
+    assert summary["num_poses"] == int(poses["success"].sum())
+    broken = units["object_id"] == "broken"
+    assert np.all(units["error"][broken] != "") and np.all(units["num_poses"][broken] == 0)
+
+
+def test_resume_after_interruption_equals_uninterrupted(reference, tmp_path):
+    out, _ = reference
+    resumed = tmp_path / "resumed"
+    shutil.copytree(out / "shards", resumed / "shards")
+    shutil.copy(out / "config.json", resumed / "config.json")
+    shards = sorted((resumed / "shards").glob("*.npz"))
+    shards[0].unlink()  # lost with the interruption
+    data = shards[1].read_bytes()
+    shards[1].write_bytes(data[: len(data) // 2])  # a truncated shard
+    assert read_shard(shards[1]) is None
+    summary = generate(_objects_arg(out), resumed, CONFIG, workers=1, show_progress=False)
+    assert summary["num_units_run"] == 2
+    _assert_same_dataset(out, resumed)
+
+
+def _objects_arg(out):
+    import json
+
+    return json.loads((out / "config.json").read_text())["objects"]
+
+
+def test_ray_backend_gives_the_same_dataset(reference, tmp_path):
+    pytest.importorskip("ray")
+    out, _ = reference
+    summary = generate(_objects_arg(out), tmp_path / "ray", CONFIG, backend="ray", workers=2,
+                       show_progress=False)
+    assert summary["backend"] == "ray" and summary["num_units_run"] == 6
+    _assert_same_dataset(out, tmp_path / "ray")
+
+
+def test_other_recipe_in_same_folder_is_refused(reference):
+    out, _ = reference
+    with pytest.raises(ConfigError, match="another recipe"):
+        generate(_objects_arg(out), out, GenerateConfig(directions=3), workers=1,
+                 show_progress=False)
+
+
+def test_splits_never_share_an_object(reference):
+    out, _ = reference
+    units, _ = _tables(out)
+    for obj in set(units["object_id"].tolist()):
+        assert len(set(units["split"][units["object_id"] == obj].tolist())) == 1
+    ids = [f"obj{i}" for i in range(50)]
+    splits = assign_splits(ids, (0.8, 0.1, 0.1), seed=0)
+    sets = [set(v) for v in splits.values()]
+    assert sum(len(s) for s in sets) == 50 and set().union(*sets) == set(ids)
+    assert all(not (a & b) for i, a in enumerate(sets) for b in sets[i + 1:])
+    assert [len(splits[k]) for k in ("train", "val", "test")] == [40, 5, 5]
+    assert splits == assign_splits(list(reversed(ids)), (0.8, 0.1, 0.1), seed=0)
+
+
+def test_shard_round_trip_and_checksum(tmp_path):
+    rng = np.random.default_rng(0)
+    shard = Shard({"pose": rng.normal(size=(7, 25)).astype(np.float32),
+                   "reason": np.array(["ok"] * 7), "bps": np.ones(4096, np.float32)},
+                  {"unit_id": "u", "num_success": 3})
+    path = write_shard(shard_path(tmp_path, "u"), shard)
+    back = read_shard(path)
+    assert back.meta["unit_id"] == "u" and back.meta["num_success"] == 3
+    assert all(np.array_equal(back.arrays[k], v) for k, v in shard.arrays.items())
+    assert list(tmp_path.iterdir()) == [path]
+    path.write_bytes(b"")
+    assert read_shard(path) is None
+
+
+def test_torch_dataset_and_retrieval(reference):
+    out, _ = reference
+    units, poses = _tables(out)
+    total = 0
+    for split in ("train", "val", "test"):
+        ds = PoseDataset(out, split)
+        total += len(ds)
+        if len(ds):
+            item = ds[0]
+            assert item["pose"].shape == (25,) and item["bps"].shape == (4096,)
+            assert item["pose"].dtype == torch.float32
+            assert units["split"][item["unit"]] == split
+    assert total == int(poses["success"].sum())
+    index = retrieval_index(out, "train")
+    assert index.bps.shape[1] == 4096
+    assert index.nearest(index.bps[0]) == 0
+    with pytest.raises(ConfigError, match="unknown split"):
+        PoseDataset(out, "holdout")
