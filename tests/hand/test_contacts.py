@@ -193,3 +193,14 @@ def test_sparse_penetration_depth_matches_dense_sdf(allegro):
     g_dense = torch.autograd.grad(dense.sum(), pose)[0]
     g_sparse = torch.autograd.grad(sparse.sum(), pose)[0]
     assert torch.allclose(g_sparse, g_dense, atol=1e-9)
+
+
+def test_surface_points_with_corners_lie_on_the_hand(allegro):
+    sp = allegro.surface_points(100, seed=0, with_corners=True)
+    n_boxes = sum(g.kind == "box" for g in allegro.geoms)
+    n_round = len(allegro.geoms) - n_boxes
+    assert sp.points.shape == (100 + 8 * n_boxes + 18 * n_round, 3)
+    pose = allegro.identity_pose(1)
+    rot, pos = allegro.forward_kinematics(pose)
+    world = allegro.points_to_frame(rot, pos, sp.link, sp.points)
+    assert allegro.signed_distance(pose, world, rot, pos).max() < 1e-9

@@ -71,11 +71,18 @@ def run(args) -> int:
         sys.stderr.write(f"\rsynthesize: {done}/{config.n} poses, {time.perf_counter() - t0:.0f} s")
         sys.stderr.flush()
 
-    result = synthesize(mesh, config, progress=progress)
+    from dexnoma.objects.decompose import convex_decomposition
+
+    parts = convex_decomposition(mesh).parts  # cached; the geometry MuJoCo will collide with
+    result = synthesize(mesh, config, progress=progress, collision_parts=parts)
     sys.stderr.write("\n")
     from dexnoma.hand.model import load_hand
 
-    labels: dict[str, np.ndarray] = {"energy": result.energy, "contact_idx": result.contact_idx}
+    labels: dict[str, np.ndarray] = {
+        "energy": result.energy,
+        "contact_idx": result.contact_idx,
+        "clearance_shift": result.clearance_shift,
+    }
     labels.update({f"energy_{k}": v for k, v in result.terms.items()})
     cfg = config.to_dict()
     cfg.update(
@@ -122,6 +129,7 @@ def run(args) -> int:
         "energy_min": float(np.min(result.energy)),
         "energy_terms_mean": {k: float(np.mean(v)) for k, v in result.terms.items()},
         "energy_initial_mean": float(history[0]),
+        "clearance_shift_median": float(np.median(result.clearance_shift)),
     }
     if args.task != "grasp":
         summary["palm_alignment_deg_median"] = float(

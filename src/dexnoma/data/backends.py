@@ -18,8 +18,9 @@ BACKENDS = ("local", "ray")
 UnitFn = Callable[[UnitSpec, GenerateConfig], Shard]
 
 
-def run_local(units: Sequence[UnitSpec], config: GenerateConfig, workers: int,
-              fn: UnitFn = run_unit) -> Iterator[tuple[UnitSpec, Shard]]:
+def run_local(
+    units: Sequence[UnitSpec], config: GenerateConfig, workers: int, fn: UnitFn = run_unit
+) -> Iterator[tuple[UnitSpec, Shard]]:
     """A process pool of ``workers`` (in-process when 1); yields in completion order."""
     if workers <= 1:
         for u in units:
@@ -37,9 +38,13 @@ def run_local(units: Sequence[UnitSpec], config: GenerateConfig, workers: int,
                 yield pending.pop(f), f.result()
 
 
-def run_ray(units: Sequence[UnitSpec], config: GenerateConfig, workers: int | None,
-            address: str | None = None, fn: UnitFn = run_unit
-            ) -> Iterator[tuple[UnitSpec, Shard]]:
+def run_ray(
+    units: Sequence[UnitSpec],
+    config: GenerateConfig,
+    workers: int | None,
+    address: str | None = None,
+    fn: UnitFn = run_unit,
+) -> Iterator[tuple[UnitSpec, Shard]]:
     """Ray tasks (one CPU each). Without ``address`` Ray starts locally with ``workers`` CPUs;
     with one it joins that cluster. Shards travel back to the driver, so the workers need
     no shared filesystem (they do need the object meshes at the same paths)."""
@@ -52,8 +57,12 @@ def run_ray(units: Sequence[UnitSpec], config: GenerateConfig, workers: int | No
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                     configure_logging=False)
+            ray.init(
+                num_cpus=workers,
+                include_dashboard=False,
+                log_to_driver=False,
+                configure_logging=False,
+            )
     try:
         remote = ray.remote(num_cpus=1)(fn)
         pending = {remote.remote(u, config): u for u in units}

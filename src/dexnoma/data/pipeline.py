@@ -54,8 +54,12 @@ def run_unit(unit: UnitSpec, config: GenerateConfig) -> Shard:
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    meta = {"unit": dataclasses.asdict(unit), "unit_id": unit.unit_id,
-            "seed": unit.seed(config.seed), "generator_version": GENERATOR_VERSION}
+    meta = {
+        "unit": dataclasses.asdict(unit),
+        "unit_id": unit.unit_id,
+        "seed": unit.seed(config.seed),
+        "generator_version": GENERATOR_VERSION,
+    }
     try:
         return _run(unit, config, meta, t0)
     except DexnomaError as exc:
@@ -81,16 +85,26 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
     parts = [p.copy().apply_transform(T) for p in parts_obj]
     t_load = time.perf_counter()
 
-    syn = synthesize(mesh, SynthesisConfig(
-        task=config.task, direction=(1.0, 0.0), n=config.poses_per_unit, hand=config.hand,
-        seed=seed, batch_size=config.poses_per_unit,
-        optimizer=OptimizerConfig(iterations=config.iterations)))
+    syn = synthesize(
+        mesh,
+        SynthesisConfig(
+            task=config.task,
+            direction=(1.0, 0.0),
+            n=config.poses_per_unit,
+            hand=config.hand,
+            seed=seed,
+            batch_size=config.poses_per_unit,
+            optimizer=OptimizerConfig(iterations=config.iterations),
+        ),
+        collision_parts=parts,
+    )
     t_syn = time.perf_counter()
 
     vcfg = dataclasses.replace(ValidateConfig(hand=config.hand), **config.validate)
     sim = ObjectSim.from_mesh(mesh, parts, vcfg)
-    report = validate(sim, syn.poses, (1.0, 0.0, 0.0), config.task, workers=1,
-                      augment=config.augment)
+    report = validate(
+        sim, syn.poses, (1.0, 0.0, 0.0), config.task, workers=1, augment=config.augment
+    )
     t_val = time.perf_counter()
 
     cloud, _ = sample_surface(mesh, config.bps_cloud_points, seed=seed)
@@ -107,9 +121,17 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
         "reason": labels["reason"],
         "bps": bps.astype(np.float32),
         "energy": syn.energy[origin].astype(np.float32),
+        "clearance_shift": syn.clearance_shift[origin].astype(np.float32),
     }
-    for name in ("distance_to_target", "rotation_deg", "tilt_deg", "initial_penetration",
-                 "contact_fraction", "sim_time", "wall_time"):
+    for name in (
+        "distance_to_target",
+        "rotation_deg",
+        "tilt_deg",
+        "initial_penetration",
+        "contact_fraction",
+        "sim_time",
+        "wall_time",
+    ):
         arrays[name] = labels[name].astype(np.float32)
     for name in ("toppled", "hand_table_contact"):
         arrays[name] = labels[name]
@@ -118,12 +140,17 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
         arrays[f"energy_{name}"] = values[origin].astype(np.float32)
     summary = report.summary()
     meta.update(
-        num_optimised=n_orig, num_poses=n_all,
+        num_optimised=n_orig,
+        num_poses=n_all,
         num_success=int(arrays["success"].sum()),
         num_success_optimised=summary["num_success"],
         num_augment_trials=summary["num_augment_trials"],
         seconds=time.perf_counter() - t0,
-        seconds_stages={"load": t_load - t0, "synthesis": t_syn - t_load,
-                        "validation": t_val - t_syn, "bps": time.perf_counter() - t_val},
+        seconds_stages={
+            "load": t_load - t0,
+            "synthesis": t_syn - t_load,
+            "validation": t_val - t_syn,
+            "bps": time.perf_counter() - t_val,
+        },
     )
     return Shard(arrays, meta)

@@ -27,15 +27,20 @@ from dexnoma.errors import ConfigError
 
 
 def _check_config(folder: Path, objects_spec: str, config: GenerateConfig) -> dict:
-    recipe = {"objects": str(objects_spec), "generator_version": GENERATOR_VERSION,
-              **config.to_dict()}
+    recipe = {
+        "objects": str(objects_spec),
+        "generator_version": GENERATOR_VERSION,
+        **config.to_dict(),
+    }
     path = folder / "config.json"
     if path.is_file():
         previous = json.loads(path.read_text())
         previous.pop("dexnoma_version", None)
         if previous != json.loads(json.dumps(recipe)):
-            raise ConfigError(f"{folder} was generated with another recipe (see its "
-                              "config.json); use the same options to resume or a new --out")
+            raise ConfigError(
+                f"{folder} was generated with another recipe (see its "
+                "config.json); use the same options to resume or a new --out"
+            )
     else:
         folder.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".json.tmp")
@@ -44,9 +49,15 @@ def _check_config(folder: Path, objects_spec: str, config: GenerateConfig) -> di
     return recipe
 
 
-def generate(objects_spec: str, out: str | os.PathLike, config: GenerateConfig,
-             backend: str = "local", workers: int | None = None,
-             ray_address: str | None = None, show_progress: bool = True) -> dict:
+def generate(
+    objects_spec: str,
+    out: str | os.PathLike,
+    config: GenerateConfig,
+    backend: str = "local",
+    workers: int | None = None,
+    ray_address: str | None = None,
+    show_progress: bool = True,
+) -> dict:
     """Run (or resume) a dataset generation; returns the JSON summary."""
     if backend not in BACKENDS:
         raise ConfigError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
@@ -62,8 +73,11 @@ def generate(objects_spec: str, out: str | os.PathLike, config: GenerateConfig,
     bar = _progress(len(units), len(units) - len(todo), show_progress)
     successes = sum(s.meta.get("num_success", 0) for s in shards.values() if s is not None)
     if todo:
-        stream = (run_local(todo, config, workers) if backend == "local"
-                  else run_ray(todo, config, workers, ray_address))
+        stream = (
+            run_local(todo, config, workers)
+            if backend == "local"
+            else run_ray(todo, config, workers, ray_address)
+        )
         for unit, shard in stream:
             write_shard(shard_path(shard_dir, unit.unit_id), shard)
             shards[unit.unit_id] = shard
@@ -81,12 +95,17 @@ def generate(objects_spec: str, out: str | os.PathLike, config: GenerateConfig,
     optimised = sum(s.meta.get("num_optimised", 0) for s in ordered)
     opt_success = sum(s.meta.get("num_success_optimised", 0) for s in ordered)
     summary = {
-        "out": str(folder), "store": str(store), "num_objects": len(objects),
-        "num_units": len(units), "num_units_run": len(todo),
+        "out": str(folder),
+        "store": str(store),
+        "num_objects": len(objects),
+        "num_units": len(units),
+        "num_units_run": len(todo),
         "num_poses": int(sum(s.meta.get("num_success", 0) for s in ordered)),
         "num_optimised": int(optimised),
         "optimised_success_rate": opt_success / optimised if optimised else 0.0,
-        "failed_objects": failed, "backend": backend, "workers": workers,
+        "failed_objects": failed,
+        "backend": backend,
+        "workers": workers,
         "seconds": round(time.perf_counter() - t0, 3),
     }
     tmp = folder / "summary.json.tmp"
@@ -100,5 +119,6 @@ def _progress(total: int, done: int, show: bool):
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=done, unit="unit", desc="generate", file=sys.stderr,
-                dynamic_ncols=True)
+    return tqdm(
+        total=total, initial=done, unit="unit", desc="generate", file=sys.stderr, dynamic_ncols=True
+    )

@@ -78,8 +78,7 @@ def read_shard(path: Path) -> Shard | None:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
             arrays = {k[2:]: np.asarray(z[k]) for k in z.files if k.startswith("a_")}
-    except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError,
-            json.JSONDecodeError):
+    except (zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError, json.JSONDecodeError):
         return None
     if meta.get("shard_version") != SHARD_VERSION or meta.get("checksum") != _checksum(arrays):
         return None

@@ -30,8 +30,11 @@ def dataset_stats(path: str | Path, out: str | Path, top: int = 20) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     ok = poses["success"] if "success" in poses else np.zeros(0, bool)
     good = poses["pose"][ok] if ok.any() else np.zeros((0, 25), np.float32)
-    per_unit = np.bincount(poses["unit"][ok], minlength=len(units["object_id"])) if ok.any() \
+    per_unit = (
+        np.bincount(poses["unit"][ok], minlength=len(units["object_id"]))
+        if ok.any()
         else np.zeros(len(units["object_id"]), int)
+    )
     objects = sorted(set(units["object_id"].tolist()))
     per_object = {o: int(per_unit[units["object_id"] == o].sum()) for o in objects}
 
@@ -52,8 +55,7 @@ def dataset_stats(path: str | Path, out: str | Path, top: int = 20) -> dict:
     ranked = sorted(per_object.items(), key=lambda kv: -kv[1])[:top]
     fig, ax = plt.subplots(figsize=(10, 4))
     ax.bar(range(len(ranked)), [v for _, v in ranked], color="#55a868")
-    ax.set_xticks(range(len(ranked)), [k for k, _ in ranked], rotation=60, ha="right",
-                  fontsize=8)
+    ax.set_xticks(range(len(ranked)), [k for k, _ in ranked], rotation=60, ha="right", fontsize=8)
     ax.set_ylabel("successful poses")
     ax.set_title(f"top {len(ranked)} objects by successful poses")
     fig.tight_layout()
@@ -73,17 +75,24 @@ def dataset_stats(path: str | Path, out: str | Path, top: int = 20) -> dict:
     n_opt_ok = int((original & ok).sum())
     n_aug_kept = int((~original & ok).sum()) if len(ok) else 0
     aug_trials = 10 * n_opt_ok if config.get("augment", False) else 0
-    reasons, counts = np.unique(poses["reason"][original & ~ok], return_counts=True) \
-        if n_opt else (np.array([]), np.array([]))
+    reasons, counts = (
+        np.unique(poses["reason"][original & ~ok], return_counts=True)
+        if n_opt
+        else (np.array([]), np.array([]))
+    )
     summary = {
-        "num_units": len(units["object_id"]), "num_objects": len(objects),
-        "num_poses": int(ok.sum()), "num_optimised": n_opt,
+        "num_units": len(units["object_id"]),
+        "num_objects": len(objects),
+        "num_poses": int(ok.sum()),
+        "num_optimised": n_opt,
         "success_rate_optimised": n_opt_ok / n_opt if n_opt else 0.0,
         "augmentation_keep_rate": n_aug_kept / aug_trials if aug_trials else 0.0,
         "failure_reasons": {str(r): int(c) for r, c in zip(reasons, counts, strict=True)},
-        "poses_per_object": {"min": min(per_object.values(), default=0),
-                             "median": float(np.median(list(per_object.values()) or [0])),
-                             "max": max(per_object.values(), default=0)},
+        "poses_per_object": {
+            "min": min(per_object.values(), default=0),
+            "median": float(np.median(list(per_object.values()) or [0])),
+            "max": max(per_object.values(), default=0),
+        },
         "top_objects": dict(ranked),
         "splits": {k: len(v) for k, v in dict(root.attrs["splits"]).items()},
         "failed_units": int((units["error"] != "").sum()),

@@ -33,8 +33,9 @@ SPLITS = ("train", "val", "test")
 STORE_NAME = "data.zarr"
 
 
-def assign_splits(object_ids: Sequence[str], fractions: tuple[float, float, float],
-                  seed: int) -> dict[str, list[str]]:
+def assign_splits(
+    object_ids: Sequence[str], fractions: tuple[float, float, float], seed: int
+) -> dict[str, list[str]]:
     """Objects (never units) into train/val/test by a seeded permutation."""
     ids = sorted(set(object_ids))
     order = np.random.default_rng(seed).permutation(len(ids))
@@ -44,18 +45,26 @@ def assign_splits(object_ids: Sequence[str], fractions: tuple[float, float, floa
         n_train = min(max(n_train, 1), len(ids) - 2)
         n_val = min(max(n_val, 1), len(ids) - n_train - 1)
     shuffled = [ids[i] for i in order]
-    return {"train": sorted(shuffled[:n_train]),
-            "val": sorted(shuffled[n_train:n_train + n_val]),
-            "test": sorted(shuffled[n_train + n_val:])}
+    return {
+        "train": sorted(shuffled[:n_train]),
+        "val": sorted(shuffled[n_train : n_train + n_val]),
+        "test": sorted(shuffled[n_train + n_val :]),
+    }
 
 
-def consolidate(folder: Path, units: Sequence[UnitSpec], shards: Sequence[Shard],
-                config: dict, generator_version: str) -> Path:
+def consolidate(
+    folder: Path,
+    units: Sequence[UnitSpec],
+    shards: Sequence[Shard],
+    config: dict,
+    generator_version: str,
+) -> Path:
     """Write ``folder/data.zarr`` from the shards of ``units`` (same order); atomic swap."""
     import zarr
 
-    splits = assign_splits([u.object_id for u in units], tuple(config["split_fractions"]),
-                           config["seed"])
+    splits = assign_splits(
+        [u.object_id for u in units], tuple(config["split_fractions"]), config["seed"]
+    )
     split_of = {o: s for s, ids in splits.items() for o in ids}
     good = [s for s in shards if s.error is None and "pose" in s.arrays]
     pose_keys = sorted({k for s in good for k in s.arrays if k != "bps"})
@@ -70,11 +79,17 @@ def consolidate(folder: Path, units: Sequence[UnitSpec], shards: Sequence[Shard]
         "direction_angle": np.array([u.direction_angle for u in units], dtype=np.float32),
         "direction_index": np.array([u.direction_index for u in units], dtype=np.int32),
         "split": np.array([split_of[u.object_id] for u in units], dtype=str),
-        "bps": np.stack([s.arrays["bps"] if "bps" in s.arrays
-                         else np.full(n_bps, np.nan, np.float32) for s in shards]),
+        "bps": np.stack(
+            [
+                s.arrays["bps"] if "bps" in s.arrays else np.full(n_bps, np.nan, np.float32)
+                for s in shards
+            ]
+        ),
         "num_poses": np.array([len(s.arrays.get("pose", ())) for s in shards], dtype=np.int32),
-        "num_success": np.array([int(s.arrays["success"].sum()) if "success" in s.arrays
-                                 else 0 for s in shards], dtype=np.int32),
+        "num_success": np.array(
+            [int(s.arrays["success"].sum()) if "success" in s.arrays else 0 for s in shards],
+            dtype=np.int32,
+        ),
         "seconds": np.array([s.meta.get("seconds", 0.0) for s in shards], dtype=np.float32),
         "error": np.array([s.error or "" for s in shards], dtype=str),
     }
@@ -87,13 +102,22 @@ def consolidate(folder: Path, units: Sequence[UnitSpec], shards: Sequence[Shard]
     for key in pose_keys:
         _write(pg, key, np.concatenate([s.arrays[key] for s in good]))
     success = unit_cols["num_success"]
-    root.attrs.update({
-        "schema_version": SCHEMA_VERSION, "generator_version": generator_version,
-        "dexnoma_version": __version__, "config": config, "splits": splits,
-        "counts": {"units": len(units), "units_failed": int((unit_cols["error"] != "").sum()),
-                   "objects": len(split_of), "poses": int(unit_cols["num_poses"].sum()),
-                   "successful_poses": int(success.sum())},
-    })
+    root.attrs.update(
+        {
+            "schema_version": SCHEMA_VERSION,
+            "generator_version": generator_version,
+            "dexnoma_version": __version__,
+            "config": config,
+            "splits": splits,
+            "counts": {
+                "units": len(units),
+                "units_failed": int((unit_cols["error"] != "").sum()),
+                "objects": len(split_of),
+                "poses": int(unit_cols["num_poses"].sum()),
+                "successful_poses": int(success.sum()),
+            },
+        }
+    )
     final = folder / STORE_NAME
     shutil.rmtree(final, ignore_errors=True)
     tmp.rename(final)
@@ -120,11 +144,14 @@ def open_store(path: str | Path):
         root = zarr.open_group(str(p), mode="r")
         version = root.attrs["schema_version"]
     except Exception:
-        raise DexnomaError(f"{path} is not a dexnoma dataset (no readable {STORE_NAME}); "
-                           "create one with `dexnoma generate`") from None
+        raise DexnomaError(
+            f"{path} is not a dexnoma dataset (no readable {STORE_NAME}); "
+            "create one with `dexnoma generate`"
+        ) from None
     if version != SCHEMA_VERSION:
-        raise DexnomaError(f"{path}: dataset schema {version}, this dexnoma reads "
-                           f"{SCHEMA_VERSION}; regenerate it")
+        raise DexnomaError(
+            f"{path}: dataset schema {version}, this dexnoma reads {SCHEMA_VERSION}; regenerate it"
+        )
     return root
 
 

@@ -69,5 +69,6 @@ def retrieval_index(path: str | Path, split: str = "train") -> RetrievalIndex:
     rows = np.flatnonzero((units["split"] == split) & (units["error"] == ""))
     ok = poses["success"] if len(poses.get("unit", ())) else np.zeros(0, bool)
     per_unit = [poses["pose"][(poses["unit"] == r) & ok] for r in rows]
-    return RetrievalIndex(units["object_id"][rows], units["direction_angle"][rows],
-                          units["bps"][rows], per_unit)
+    return RetrievalIndex(
+        units["object_id"][rows], units["direction_angle"][rows], units["bps"][rows], per_unit
+    )

@@ -68,13 +68,15 @@ def list_objects(spec: str | os.PathLike, workdir: Path, seed: int = 0) -> list[
             n = int(parts[1])
             proc_seed = int(parts[2]) if len(parts) > 2 else seed
         except (IndexError, ValueError):
-            raise ConfigError(f"bad procedural spec {text!r}; use procedural:N or "
-                              "procedural:N:SEED") from None
+            raise ConfigError(
+                f"bad procedural spec {text!r}; use procedural:N or procedural:N:SEED"
+            ) from None
         return _procedural(n, proc_seed, workdir / "objects")
     folder = Path(text)
     if not folder.is_dir():
-        raise ConfigError(f"--objects {text!r} is neither a folder of meshes nor "
-                          "procedural:N[:SEED]")
+        raise ConfigError(
+            f"--objects {text!r} is neither a folder of meshes nor procedural:N[:SEED]"
+        )
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in MESH_SUFFIXES)
     if not files:
         raise ConfigError(f"no meshes ({', '.join(MESH_SUFFIXES)}) in {folder}")
@@ -89,14 +91,20 @@ def _procedural(n: int, seed: int, out: Path) -> list[ObjectEntry]:
         make_objects(ProceduralConfig(n=n, seed=seed), out)
     files = sorted(p for p in out.iterdir() if p.suffix == ".obj")
     if len(files) != n:
-        raise ConfigError(f"{out} holds {len(files)} objects, the spec asks for {n}; "
-                          "use a new --out folder")
+        raise ConfigError(
+            f"{out} holds {len(files)} objects, the spec asks for {n}; use a new --out folder"
+        )
     return [ObjectEntry(p.stem, str(p.resolve())) for p in files]
 
 
-def list_units(objects: list[ObjectEntry], directions: int,
-               scales: tuple[float, ...]) -> list[UnitSpec]:
+def list_units(
+    objects: list[ObjectEntry], directions: int, scales: tuple[float, ...]
+) -> list[UnitSpec]:
     """All units in a fixed order: objects × scales × directions."""
     angles = direction_angles(directions)
-    return [UnitSpec(o.object_id, o.path, float(s), i, a)
-            for o in objects for s in scales for i, a in enumerate(angles)]
+    return [
+        UnitSpec(o.object_id, o.path, float(s), i, a)
+        for o in objects
+        for s in scales
+        for i, a in enumerate(angles)
+    ]

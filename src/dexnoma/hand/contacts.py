@@ -14,7 +14,16 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from dexnoma.hand.geoms import CAPSULE, SPHERE, CollisionGeom, sample_surface, sample_tip_hemisphere
+from dexnoma.hand.geoms import (
+    BOX,
+    CAPSULE,
+    CYLINDER,
+    MESH,
+    SPHERE,
+    CollisionGeom,
+    sample_surface,
+    sample_tip_hemisphere,
+)
 from dexnoma.hand.spec import HandSpec
 
 REGION_TIP, REGION_LINK, REGION_PALM = 0, 1, 2
@@ -117,8 +126,44 @@ class SurfacePoints:
         )
 
 
-def sample_hand_surface(geoms: list[CollisionGeom], n: int, seed: int = 0) -> SurfacePoints:
-    """``n`` points area-uniform over the whole hand's collision surface."""
+def sample_hand_surface(
+    geoms: list[CollisionGeom], n: int, seed: int = 0, with_corners: bool = False
+) -> SurfacePoints:
+    """``n`` points area-uniform over the whole hand's collision surface.
+
+    With ``with_corners`` the geoms' extreme points are appended (:func:`geom_corners`):
+    where a convex primitive first touches a plane or a convex object, so penetration
+    terms over these points miss no corner that random samples might skip.
+    """
     p, nrm, which = sample_surface(geoms, n, np.random.default_rng(seed))
     link = np.array([geoms[k].link for k in which])
+    if with_corners:
+        cp, cn, cl = zip(*(geom_corners(g) for g in geoms), strict=True)
+        p, nrm = np.concatenate([p, *cp]), np.concatenate([nrm, *cn])
+        link = np.concatenate([link, *cl])
     return SurfacePoints(torch.as_tensor(p), torch.as_tensor(nrm), torch.as_tensor(link))
+
+
+def geom_corners(geom: CollisionGeom) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Extreme points of a primitive in its link frame: a box's (or mesh bounding box's) 8
+    corners; for capsules, cylinders and spheres 6 axis poles plus 8 points around each
+    end. Returns points ``(k, 3)``, outward unit normals ``(k, 3)``, link ``(k,)``."""
+    s = geom.size
+    if geom.kind in (BOX, MESH):
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+        local = signs * s + (geom.center if geom.center is not None else 0.0)
+        normals = signs / np.sqrt(3.0)
+    else:
+        r = s[0]
+        half = s[1] if geom.kind in (CAPSULE, CYLINDER) else 0.0
+        phi = np.linspace(0, 2 * np.pi, 8, endpoint=False)
+        ring = np.stack([np.cos(phi), np.sin(phi), np.zeros(8)], -1)
+        pts, nrm = [], []
+        for z in (-half, half):
+            pts.append(ring * r + [0, 0, z])
+            nrm.append(ring)
+        cap = half + (r if geom.kind in (CAPSULE, SPHERE) else 0.0)
+        pts.append(np.array([[0, 0, cap], [0, 0, -cap]]))
+        nrm.append(np.array([[0, 0, 1.0], [0, 0, -1.0]]))
+        local, normals = np.concatenate(pts), np.concatenate(nrm)
+    return (local @ geom.rot.T + geom.pos, normals @ geom.rot.T, np.full(len(local), geom.link))

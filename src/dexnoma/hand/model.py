@@ -163,9 +163,12 @@ class HandModel:
         """The Table II candidates (deterministic in ``candidate_seed``)."""
         return self._candidates64.to(self.dtype, self.device)
 
-    def surface_points(self, n: int = DEFAULT_NUM_SURFACE_POINTS, seed: int = 0) -> SurfacePoints:
-        """``n`` points area-uniform on the collision surface, in link frames."""
-        return sample_hand_surface(self.geoms, n, seed).to(self.dtype, self.device)
+    def surface_points(
+        self, n: int = DEFAULT_NUM_SURFACE_POINTS, seed: int = 0, with_corners: bool = False
+    ) -> SurfacePoints:
+        """``n`` points area-uniform on the collision surface, in link frames; with
+        ``with_corners`` plus every primitive's extreme points (``contacts.geom_corners``)."""
+        return sample_hand_surface(self.geoms, n, seed, with_corners).to(self.dtype, self.device)
 
     @cached_property
     def geom_set(self) -> GeomSet:

@@ -120,7 +120,7 @@ class Energy:
         self.hand, self.obj, self.config = hand, obj, config
         self.u_dir = None if u_dir is None else u_dir.to(hand.dtype)
         self.candidates = hand.contact_candidates()
-        self.hand_points = hand.surface_points(config.num_hand_points, seed=seed)
+        self.hand_points = hand.surface_points(config.num_hand_points, seed=seed, with_corners=True)
         self.keypoints = hand.self_penetration_keypoints
         n_obj = obj.surface_points.shape[0]
         gen = torch.Generator().manual_seed(seed)

@@ -21,6 +21,7 @@ import trimesh
 
 from dexnoma.errors import ConfigError
 from dexnoma.hand.model import HandModel, load_hand
+from dexnoma.synthesis.clearance import ClearanceConfig, clear_penetration
 from dexnoma.synthesis.energy import Energy, EnergyConfig, EnergyWeights, ObjectGeometry
 from dexnoma.synthesis.init import InitConfig, grasp_init, push_init
 from dexnoma.synthesis.optimizer import OptimizationResult, OptimizerConfig, optimize
@@ -57,6 +58,7 @@ class SynthesisConfig:
     energy: EnergyConfig | None = None  # None: the task's default
     optimizer: OptimizerConfig = field(default_factory=OptimizerConfig)
     init: InitConfig = field(default_factory=InitConfig)
+    clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
     sdf_resolution: int = 96
 
     def resolved_energy(self) -> EnergyConfig:
@@ -90,10 +92,28 @@ class SynthesisResult:
     energy: np.ndarray
     terms: dict[str, np.ndarray]
     contact_idx: np.ndarray
+    clearance_shift: np.ndarray
     energy_history: list[list[float]]
     acceptance_history: list[list[float]]
     seconds: float
     config: SynthesisConfig
+
+
+def collision_mesh(mesh: trimesh.Trimesh, parts) -> trimesh.Trimesh:
+    """The geometry MuJoCo collides with: the union of the convex parts' hulls (a convex
+    decomposition bulges slightly outside a non-convex mesh). Falls back to ``mesh``."""
+    from dexnoma.errors import MeshError
+    from dexnoma.objects.shapes import union
+
+    if not parts:
+        return mesh
+    hulls = [p.convex_hull for p in parts]
+    if len(hulls) == 1:
+        return hulls[0]
+    try:
+        return union(hulls)
+    except (MeshError, ValueError):
+        return mesh
 
 
 def object_geometry(
@@ -119,17 +139,29 @@ def object_geometry(
 
 
 def synthesize(
-    mesh: trimesh.Trimesh, config: SynthesisConfig, hand: HandModel | None = None, progress=None
+    mesh: trimesh.Trimesh,
+    config: SynthesisConfig,
+    hand: HandModel | None = None,
+    progress=None,
+    collision_parts=None,
 ) -> SynthesisResult:
     """Run the optimiser over ``config.n`` poses in batches of ``config.batch_size``.
 
-    ``mesh`` must already be in the object frame. ``progress``: optional callable
-    ``(poses_done)`` called after each batch.
+    ``mesh`` must already be in the object frame. ``collision_parts``: the convex parts
+    the simulator will collide with; when given, the energy uses their union (so that a
+    pose clear of it is clear in MuJoCo). ``progress``: optional callable ``(poses_done)``
+    called after each batch.
     """
     config.validate()
     dtype = getattr(torch, config.dtype)
     hand = (hand or load_hand(config.hand)).to(dtype, config.device)
-    geometry = object_geometry(mesh, dtype, config.device, config.sdf_resolution, seed=config.seed)
+    geometry = object_geometry(
+        collision_mesh(mesh, collision_parts),
+        dtype,
+        config.device,
+        config.sdf_resolution,
+        seed=config.seed,
+    )
     u = torch.tensor(push_direction(config.direction), dtype=dtype, device=config.device)
     energy = Energy(
         hand,
@@ -151,8 +183,13 @@ def synthesize(
         if progress is not None:
             progress(start + b)
     terms = {k: torch.cat([r.terms[k] for r in batches]).cpu().numpy() for k in batches[0].terms}
+    poses = torch.cat([r.pose for r in batches])
+    shift = torch.zeros(len(poses), dtype=dtype, device=config.device)
+    if config.clearance.enabled:
+        poses, shift = clear_penetration(hand, poses, geometry, config.clearance)
     return SynthesisResult(
-        poses=torch.cat([r.pose for r in batches]).cpu().numpy().astype(np.float32),
+        poses=poses.cpu().numpy().astype(np.float32),
+        clearance_shift=shift.cpu().numpy(),
         energy=torch.cat([r.energy for r in batches]).cpu().numpy(),
         terms=terms,
         contact_idx=torch.cat([r.contact_idx for r in batches]).cpu().numpy(),
