@@ -20,6 +20,8 @@ _COMMAND_MODULES = (
     "dexnoma.cli.synthesize",
     "dexnoma.cli.validate",
     "dexnoma.cli.generate",
+    "dexnoma.cli.train",
+    "dexnoma.cli.sample",
 )
 
 
