@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from dexnoma import __version__
+from dexnoma.atomic import atomic_savez
 from dexnoma.errors import DexnomaError
 
 FORMAT = "dexnoma-poses"
@@ -89,18 +89,9 @@ def save_poses(path: str | os.PathLike, data: PoseFile) -> Path:
     for name, arr in data.labels.items():
         if len(arr) != len(data):
             raise ValueError(f"label {name!r} has {len(arr)} rows for {len(data)} poses")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     arrays = {"poses": data.poses.astype(np.float32), "meta": np.array(json.dumps(data.meta()))}
     arrays.update({f"label_{k}": np.asarray(v) for k, v in data.labels.items()})
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    path = atomic_savez(path, **arrays)
     return path
 
 

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from dexnoma import __version__
+from dexnoma.atomic import atomic_write_text
 from dexnoma.data.backends import BACKENDS, run_local, run_ray
 from dexnoma.data.pipeline import GENERATOR_VERSION, GenerateConfig
 from dexnoma.data.shards import read_shard, shard_path, write_shard
@@ -42,10 +43,7 @@ def _check_config(folder: Path, objects_spec: str, config: GenerateConfig) -> di
                 "config.json); use the same options to resume or a new --out"
             )
     else:
-        folder.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps({**recipe, "dexnoma_version": __version__}, indent=1))
-        os.replace(tmp, path)
+        atomic_write_text(path, json.dumps({**recipe, "dexnoma_version": __version__}, indent=1))
     return recipe
 
 
@@ -108,9 +106,7 @@ def generate(
         "workers": workers,
         "seconds": round(time.perf_counter() - t0, 3),
     }
-    tmp = folder / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=1))
-    os.replace(tmp, folder / "summary.json")
+    atomic_write_text(folder / "summary.json", json.dumps(summary, indent=1))
     return summary
 
 

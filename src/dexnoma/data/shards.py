@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from dexnoma.atomic import atomic_savez
 
 SHARD_VERSION = 1
 
@@ -53,20 +53,10 @@ def shard_path(folder: Path, unit_id: str) -> Path:
 
 def write_shard(path: Path, shard: Shard) -> Path:
     """Write atomically: a temporary file in the same folder, fsync, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
     meta = dict(shard.meta, shard_version=SHARD_VERSION, checksum=_checksum(shard.arrays))
     payload = {f"a_{k}": np.asarray(v) for k, v in shard.arrays.items()}
     payload["meta"] = np.array(json.dumps(meta, sort_keys=True))
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_savez(path, **payload)
     return path
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -28,6 +27,7 @@ import torch
 from torch import Tensor
 
 from dexnoma import __version__
+from dexnoma.atomic import atomic_path
 from dexnoma.generative.config import RunConfig
 from dexnoma.generative.diffusion import DiffusionModel
 from dexnoma.generative.errors import CheckpointError
@@ -58,15 +58,8 @@ def write_safetensors(path: Path, tensors: dict[str, Tensor], meta: dict[str, An
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     header = {k: v if isinstance(v, str) else json.dumps(v) for k, v in meta.items()}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
-        save_file({k: _cpu(v) for k, v in tensors.items()}, tmp, metadata=header)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a model file is meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp:
+        save_file({k: _cpu(v) for k, v in tensors.items()}, str(tmp), metadata=header)
     return path
 
 

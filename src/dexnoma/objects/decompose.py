@@ -20,13 +20,13 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
+from dexnoma.atomic import atomic_savez
 from dexnoma.errors import ConfigError
 
 _CACHE_FORMAT = "dexnoma-coacd-v1"
@@ -131,15 +131,7 @@ def _save_parts(path: Path, key: str, parts: list[tuple[np.ndarray, np.ndarray]]
     for i, (v, f) in enumerate(parts):
         arrays[f"vertices_{i}"] = v
         arrays[f"faces_{i}"] = f
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_savez(path, **arrays)
 
 
 def _load_parts(path: Path, key: str) -> list[tuple[np.ndarray, np.ndarray]] | None:

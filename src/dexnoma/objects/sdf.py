@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -36,6 +35,7 @@ import torch.nn.functional as F
 import trimesh
 from torch import Tensor
 
+from dexnoma.atomic import atomic_savez
 from dexnoma.errors import ConfigError
 from dexnoma.objects.mesh_distance import MeshDistance, inside_by_rays
 
@@ -182,22 +182,13 @@ class ObjectSDF:
         """Write ``.npz`` (grid float32, origin, spacing, version) atomically."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(
-                    f,
-                    grid=self._grid.detach().cpu().numpy().astype(np.float32),
-                    origin=self._origin,
-                    spacing=np.float64(self.spacing),
-                    version=np.int64(SDF_FORMAT_VERSION),
-                )
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_savez(
+            path,
+            grid=self._grid.detach().cpu().numpy().astype(np.float32),
+            origin=self._origin,
+            spacing=np.float64(self.spacing),
+            version=np.int64(SDF_FORMAT_VERSION),
+        )
 
     @classmethod
     def load(cls, path: str | os.PathLike, mesh: trimesh.Trimesh | None = None) -> ObjectSDF:
