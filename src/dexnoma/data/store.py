@@ -2,7 +2,8 @@
 
 Layout of ``DATASET/data.zarr``:
 
-- ``units/``: one row per work unit: ``object_id``, ``unit_id`` (str), ``scale``,
+- ``units/``: one row per work unit: ``object_id``, ``unit_id``, ``path`` (the mesh) (str),
+  ``scale``,
   ``direction_angle`` (float32), ``direction_index`` (int32), ``split`` (str), ``bps``
   ``(U, 4096)`` float32 (direction-canonical frame), ``num_poses``, ``num_success``
   (int32), ``seconds`` (float32), ``error`` (str, empty when fine);
@@ -75,6 +76,7 @@ def consolidate(
     unit_cols = {
         "object_id": np.array([u.object_id for u in units], dtype=str),
         "unit_id": np.array([u.unit_id for u in units], dtype=str),
+        "path": np.array([u.path for u in units], dtype=str),
         "scale": np.array([u.scale for u in units], dtype=np.float32),
         "direction_angle": np.array([u.direction_angle for u in units], dtype=np.float32),
         "direction_index": np.array([u.direction_index for u in units], dtype=np.int32),

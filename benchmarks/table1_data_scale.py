@@ -1,0 +1,122 @@
+"""Paper Table I: held-out objects with ≥ 1 successful pose among N samples, vs data scale.
+
+    python benchmarks/table1_data_scale.py --data DATASET --out runs/table1 \\
+        [--fractions 0.02,0.2,0.5,1] [--seeds 0,1,2] [--samples 200] [--steps 10] \\
+        [--epochs 30] [--max-test-units 40]
+
+For each seed and fraction: train the ``small`` preset on that fraction of the *training
+objects* (a seeded subset, all their successful poses), sample ``--samples`` poses per
+test unit (test-split object × direction; DDIM, ``--steps``), validate them in MuJoCo in
+the unit's direction-canonical frame, and count the test objects with at least one
+successful pose. Prints mean ± std over seeds per fraction and writes ``table1.json``.
+Runs are resumable (each training run resumes from its folder).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dexnoma.data.pipeline import rotate_about_z
+from dexnoma.data.store import open_store, read_table
+from dexnoma.generative.checkpoint import load_model
+from dexnoma.generative.config import preset
+from dexnoma.generative.data import TensorPoseDataset
+from dexnoma.generative.sampling import sample
+from dexnoma.generative.train import train
+from dexnoma.objects.decompose import convex_decomposition
+from dexnoma.objects.load import load_object
+from dexnoma.sim.validate import ObjectSim, ValidateConfig, validate
+
+
+def training_subset(units, poses, objects: list[str]) -> TensorPoseDataset:
+    """Successful poses of ``objects`` with one BPS row per used unit."""
+    keep_units = np.isin(units["object_id"], objects)
+    mask = poses["success"] & keep_units[poses["unit"]]
+    rows = np.unique(poses["unit"][mask])
+    return TensorPoseDataset(
+        torch.as_tensor(poses["pose"][mask]),
+        torch.as_tensor(units["bps"][rows]),
+        torch.as_tensor(np.searchsorted(rows, poses["unit"][mask]).astype(np.int64)),
+    )
+
+
+def unit_sim(path: str, scale: float, angle: float) -> ObjectSim:
+    mesh, _ = load_object(path, scale=scale)
+    parts = convex_decomposition(mesh).parts
+    T = rotate_about_z(-angle)
+    mesh.apply_transform(T)
+    return ObjectSim.from_mesh(mesh, [p.copy().apply_transform(T) for p in parts], ValidateConfig())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--fractions", default="0.02,0.2,0.5,1")
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--samples", type=int, default=200)
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--max-test-units", type=int, default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    root = open_store(args.data)
+    units, poses = read_table(args.data, "units"), read_table(args.data, "poses")
+    train_objects = sorted(dict(root.attrs["splits"])["train"])
+    test_rows = np.flatnonzero((units["split"] == "test") & (units["error"] == ""))
+    if args.max_test_units:
+        test_rows = test_rows[: args.max_test_units]
+    sims = {
+        int(r): unit_sim(
+            str(units["path"][r]), float(units["scale"][r]), float(units["direction_angle"][r])
+        )
+        for r in test_rows
+    }
+    results: dict[str, list[int]] = {}
+    out = Path(args.out)
+    for seed in (int(s) for s in args.seeds.split(",")):
+        order = list(np.random.default_rng(seed).permutation(train_objects))
+        for frac in (float(f) for f in args.fractions.split(",")):
+            subset = order[: max(1, round(frac * len(order)))]
+            run = out / f"f{frac:g}_s{seed}"
+            config = preset("small").with_train(epochs=args.epochs, seed=seed)
+            train(
+                config,
+                training_subset(units, poses, subset),
+                None,
+                run,
+                device="cpu",
+                progress=False,
+                tensorboard=False,
+            )
+            model = load_model(run)
+            bps = units["bps"][test_rows]
+            samples = sample(model, bps, args.samples, steps=args.steps, seed=seed)
+            solved: set[str] = set()
+            for k, r in enumerate(test_rows):
+                report = validate(sims[int(r)], samples[k], (1.0, 0.0, 0.0), "push", workers=2)
+                if report.summary()["num_success"] > 0:
+                    solved.add(str(units["object_id"][r]))
+            results.setdefault(f"{frac:g}", []).append(len(solved))
+            print(
+                f"seed {seed} fraction {frac:g} ({len(subset)} objects): "
+                f"{len(solved)} of {len(set(units['object_id'][test_rows]))} test objects "
+                "solved",
+                flush=True,
+            )
+    table = {
+        f: {"mean": float(np.mean(v)), "std": float(np.std(v)), "runs": v}
+        for f, v in results.items()
+    }
+    for f, row in table.items():
+        print(f"fraction {f}: {row['mean']:.1f} ± {row['std']:.1f}")
+    (out / "table1.json").write_text(json.dumps(table, indent=1))
+
+
+if __name__ == "__main__":
+    main()
