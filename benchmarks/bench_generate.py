@@ -28,13 +28,15 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=32)
     ap.add_argument("--iters", type=int, default=200)
     args = ap.parse_args()
-    config = GenerateConfig(directions=args.directions, poses_per_unit=args.poses,
-                            iterations=args.iters)
+    config = GenerateConfig(
+        directions=args.directions, poses_per_unit=args.poses, iterations=args.iters
+    )
     with tempfile.TemporaryDirectory() as tmp:
         objects = Path(tmp) / "objects"
         # make the objects (and warm the decomposition/SDF caches) outside the timing
-        generate(f"procedural:{args.objects}", Path(tmp) / "warm", config, workers=1,
-                 show_progress=False)
+        generate(
+            f"procedural:{args.objects}", Path(tmp) / "warm", config, workers=1, show_progress=False
+        )
         (Path(tmp) / "warm" / "objects").rename(objects)
         times = {}
         for workers in (1, 2):
@@ -43,13 +45,17 @@ def main() -> None:
             summary = generate(str(objects), out, config, workers=workers, show_progress=False)
             times[workers] = time.perf_counter() - t0
             cpu_hours = times[workers] * workers / 3600
-            print(f"{workers} worker(s): {times[workers]:.1f} s for {summary['num_units']} units, "
-                  f"{summary['num_poses']} successful poses "
-                  f"({summary['num_poses'] / cpu_hours:,.0f} per CPU-hour), "
-                  f"optimised success rate {summary['optimised_success_rate']:.3f}")
+            print(
+                f"{workers} worker(s): {times[workers]:.1f} s for {summary['num_units']} units, "
+                f"{summary['num_poses']} successful poses "
+                f"({summary['num_poses'] / cpu_hours:,.0f} per CPU-hour), "
+                f"optimised success rate {summary['optimised_success_rate']:.3f}"
+            )
         a, b = (read_table(Path(tmp) / f"w{w}", "poses")["pose"] for w in (1, 2))
-        print(f"speed-up 1 → 2 workers: {times[1] / times[2]:.2f}× (goal ≥ 1.7×); "
-              f"datasets identical: {bool(np.array_equal(a, b))}")
+        print(
+            f"speed-up 1 → 2 workers: {times[1] / times[2]:.2f}× (goal ≥ 1.7×); "
+            f"datasets identical: {bool(np.array_equal(a, b))}"
+        )
 
 
 if __name__ == "__main__":

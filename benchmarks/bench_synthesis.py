@@ -51,11 +51,14 @@ def main() -> None:
     optimize(energy, pose, len(energy.candidates), OptimizerConfig(iterations=3), gen)  # warm-up
     res = optimize(energy, pose, len(energy.candidates), cfg, gen)
     rate = args.batch * args.iters / res.seconds
-    print(f"batch {args.batch}, {args.iters} iterations, {args.threads} threads: "
-          f"{res.seconds:.2f} s, {rate:,.0f} pose-iterations/s, "
-          f"{res.seconds / args.iters * 1e3:.1f} ms/iteration")
-    print(f"projected 500 poses x 2000 iterations: {500 * 2000 / rate / 60:.1f} min "
-          f"(goal <= 5 min)")
+    print(
+        f"batch {args.batch}, {args.iters} iterations, {args.threads} threads: "
+        f"{res.seconds:.2f} s, {rate:,.0f} pose-iterations/s, "
+        f"{res.seconds / args.iters * 1e3:.1f} ms/iteration"
+    )
+    print(
+        f"projected 500 poses x 2000 iterations: {500 * 2000 / rate / 60:.1f} min (goal <= 5 min)"
+    )
     if not args.profile:
         return
     p = pose.detach().requires_grad_(True)
@@ -71,8 +74,9 @@ def main() -> None:
 
     def object_in_hand():
         rot, pos = hand.forward_kinematics(p)
-        torch.autograd.grad(hand.penetration_depth(p, energy.object_points, rot, pos).sum()
-                            + pos.sum(), p)
+        torch.autograd.grad(
+            hand.penetration_depth(p, energy.object_points, rot, pos).sum() + pos.sum(), p
+        )
 
     def hand_in_object():
         rot, pos = hand.forward_kinematics(p)
@@ -93,9 +97,14 @@ def main() -> None:
         c = hand.points_to_frame(rot, pos, kp.link, kp.centers)
         torch.autograd.grad(c.sum(), p)
 
-    for name, fn in (("energy + gradient", full), ("FK", fk), ("object-in-hand", object_in_hand),
-                     ("hand-in-object (SDF)", hand_in_object), ("contacts + normals", contacts),
-                     ("self-penetration keypoints", self_pen)):
+    for name, fn in (
+        ("energy + gradient", full),
+        ("FK", fk),
+        ("object-in-hand", object_in_hand),
+        ("hand-in-object (SDF)", hand_in_object),
+        ("contacts + normals", contacts),
+        ("self-penetration keypoints", self_pen),
+    ):
         print(f"  {name:28s} {_timed(fn) * 1e3:7.1f} ms")
 
 

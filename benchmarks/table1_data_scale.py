@@ -21,15 +21,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dexnoma.data.pipeline import rotate_about_z
+from dexnoma.data.pipeline import canonical_object
 from dexnoma.data.store import open_store, read_table
 from dexnoma.generative.checkpoint import load_model
 from dexnoma.generative.config import preset
 from dexnoma.generative.data import TensorPoseDataset
 from dexnoma.generative.sampling import sample
 from dexnoma.generative.train import train
-from dexnoma.objects.decompose import convex_decomposition
-from dexnoma.objects.load import load_object
 from dexnoma.sim.validate import ObjectSim, ValidateConfig, validate
 
 
@@ -46,11 +44,8 @@ def training_subset(units, poses, objects: list[str]) -> TensorPoseDataset:
 
 
 def unit_sim(path: str, scale: float, angle: float) -> ObjectSim:
-    mesh, _ = load_object(path, scale=scale)
-    parts = convex_decomposition(mesh).parts
-    T = rotate_about_z(-angle)
-    mesh.apply_transform(T)
-    return ObjectSim.from_mesh(mesh, [p.copy().apply_transform(T) for p in parts], ValidateConfig())
+    mesh, parts = canonical_object(path, scale, angle)
+    return ObjectSim.from_mesh(mesh, parts, ValidateConfig())
 
 
 def main() -> None:

@@ -48,6 +48,19 @@ def rotate_about_z(angle: float) -> np.ndarray:
     return T
 
 
+def canonical_object(path: str, scale: float, direction_angle: float):
+    """The object-frame mesh and its convex parts, rotated about z by ``-direction_angle``
+    into the direction-canonical frame (push = +x). Returns ``(mesh, parts)``."""
+    from dexnoma.objects.decompose import convex_decomposition
+    from dexnoma.objects.load import load_object
+
+    mesh, _ = load_object(path, scale=scale)
+    parts = convex_decomposition(mesh).parts  # cached by the object-frame mesh
+    T = rotate_about_z(-direction_angle)
+    mesh.apply_transform(T)
+    return mesh, [p.copy().apply_transform(T) for p in parts]
+
+
 def run_unit(unit: UnitSpec, config: GenerateConfig) -> Shard:
     """Solve one unit; an object that cannot be loaded gives a shard with ``error`` set."""
     import torch
@@ -69,20 +82,13 @@ def run_unit(unit: UnitSpec, config: GenerateConfig) -> Shard:
 
 def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard:
     from dexnoma.objects.bps import bps_encode
-    from dexnoma.objects.decompose import convex_decomposition
-    from dexnoma.objects.load import load_object
     from dexnoma.objects.pointcloud import sample_surface
     from dexnoma.sim.validate import ObjectSim, ValidateConfig, validate
     from dexnoma.synthesis.optimizer import OptimizerConfig
     from dexnoma.synthesis.run import SynthesisConfig, synthesize
 
     seed = meta["seed"]
-    mesh_obj, _ = load_object(unit.path, scale=unit.scale)
-    parts_obj = convex_decomposition(mesh_obj).parts  # cached by the object-frame mesh
-    T = rotate_about_z(-unit.direction_angle)  # object frame → direction-canonical frame
-    mesh = mesh_obj.copy()
-    mesh.apply_transform(T)
-    parts = [p.copy().apply_transform(T) for p in parts_obj]
+    mesh, parts = canonical_object(unit.path, unit.scale, unit.direction_angle)
     t_load = time.perf_counter()
 
     syn = synthesize(
