@@ -74,10 +74,11 @@ def run(args) -> int:
     from dexnoma.objects.decompose import convex_decomposition
 
     parts = convex_decomposition(mesh).parts  # cached; the geometry MuJoCo will collide with
-    result = synthesize(mesh, config, progress=progress, collision_parts=parts)
-    sys.stderr.write("\n")
     from dexnoma.hand.model import load_hand
 
+    hand = load_hand(args.hand)
+    result = synthesize(mesh, config, hand=hand, progress=progress, collision_parts=parts)
+    sys.stderr.write("\n")
     labels: dict[str, np.ndarray] = {
         "energy": result.energy,
         "contact_idx": result.contact_idx,
@@ -88,7 +89,6 @@ def run(args) -> int:
     cfg.update(
         mesh_scale=args.scale, object_pose=args.pose, T_obj_input=np.asarray(T_obj_input).tolist()
     )
-    hand = load_hand(args.hand)
     out = save_poses(
         args.out,
         PoseFile(

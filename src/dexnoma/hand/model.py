@@ -182,9 +182,7 @@ class HandModel:
         link_pos: Tensor | None = None,
     ) -> Tensor:
         """Signed distance (negative inside) of ``points (B|·, P, 3)`` to the hand, ``(B, P)``."""
-        if link_rot is None or link_pos is None:
-            link_rot, link_pos = self.forward_kinematics(pose)
-        return hand_signed_distance(self.geom_set, link_rot, link_pos, points)
+        return hand_signed_distance(self.geom_set, *self._frames(pose, link_rot, link_pos), points)
 
     def penetration_depth(
         self,
@@ -194,9 +192,14 @@ class HandModel:
         link_pos: Tensor | None = None,
     ) -> Tensor:
         """``max(0, −signed distance)`` per point ``(B, P)``, cheap for energies (sparse)."""
+        frames = self._frames(pose, link_rot, link_pos)
+        return hand_penetration_depth(self.geom_set, *frames, points)
+
+    def _frames(self, pose: Tensor, link_rot: Tensor | None, link_pos: Tensor | None):
+        """The given link frames, or FK of ``pose`` when they are not given."""
         if link_rot is None or link_pos is None:
-            link_rot, link_pos = self.forward_kinematics(pose)
-        return hand_penetration_depth(self.geom_set, link_rot, link_pos, points)
+            return self.forward_kinematics(pose)
+        return link_rot, link_pos
 
     @cached_property
     def self_penetration_keypoints(self) -> SelfPenetrationKeypoints:
