@@ -20,6 +20,7 @@ from dexnoma.errors import ConfigError
 from dexnoma.generative.config import RunConfig, SchedulerConfig
 from dexnoma.generative.data import iterate_batches
 from dexnoma.generative.normalizer import Normalizer
+from dexnoma.llvm_order import check_triton_loadable
 from dexnoma.models.unet import PoseUNet
 
 SAMPLERS = ("ddim", "ddpm")
@@ -38,6 +39,7 @@ def _kwargs(cfg: SchedulerConfig) -> dict:
 
 def train_scheduler(cfg: SchedulerConfig):
     """diffusers ``DDPMScheduler`` with the run's settings (the forward process)."""
+    check_triton_loadable()
     from diffusers import DDPMScheduler
 
     return DDPMScheduler(**_kwargs(cfg))
@@ -46,6 +48,7 @@ def train_scheduler(cfg: SchedulerConfig):
 def sampling_scheduler(cfg: SchedulerConfig, kind: str, steps: int | None, device=None):
     """A scheduler with its timesteps set: ``ddpm`` (default ``num_train_timesteps`` steps)
     or ``ddim`` (default 10 steps, trailing spacing, eta = 0)."""
+    check_triton_loadable()
     from diffusers import DDIMScheduler, DDPMScheduler
 
     if kind not in SAMPLERS:

@@ -45,6 +45,7 @@ from dexnoma.generative.curves import plot_loss_curve
 from dexnoma.generative.data import iterate_batches, num_batches
 from dexnoma.generative.diffusion import diffusion_loss, fit_normalizer, train_scheduler
 from dexnoma.generative.normalizer import Normalizer
+from dexnoma.llvm_order import check_triton_loadable
 from dexnoma.models.unet import PoseUNet, count_parameters
 
 
@@ -138,6 +139,21 @@ class _StopFlag:
             signal.signal(signal.SIGINT, self._previous)
 
 
+def _tensorboard_writer(log_dir: Path, step: int):
+    """A TensorBoard ``SummaryWriter``, or ``None`` (with one line on stderr) when the
+    optional ``tensorboard`` package is not installed: ``history.json`` has the losses."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        print(
+            "dexnoma train: tensorboard is not installed, so no TensorBoard logs "
+            "(history.json has the losses; pip install 'dexnoma[tensorboard]' for them)",
+            file=sys.stderr,
+        )
+        return None
+    return SummaryWriter(log_dir=str(log_dir), purge_step=step or None)
+
+
 def train(
     config: RunConfig,
     train_data: Dataset,
@@ -153,6 +169,7 @@ def train(
     """Train (or resume, when ``out`` holds a checkpoint of the same config) and return
     the history. ``should_stop(step)`` is asked after every optimiser step; ``True`` saves
     a checkpoint and returns with ``interrupted=True`` (as Ctrl-C does)."""
+    check_triton_loadable()
     from diffusers.optimization import get_cosine_schedule_with_warmup
     from diffusers.training_utils import EMAModel
 
@@ -211,11 +228,7 @@ def train(
         "dexnoma_version": __version__,
     }
     _write_json(out / "config.json", run_info)
-    writer = None
-    if tensorboard:
-        from torch.utils.tensorboard import SummaryWriter
-
-        writer = SummaryWriter(log_dir=str(out / "tb"), purge_step=state.step or None)
+    writer = _tensorboard_writer(out / "tb", state.step) if tensorboard else None
 
     def save() -> None:
         last = state.history[-1] if state.history else {}

@@ -13,12 +13,15 @@ import mujoco
 import numpy as np
 
 from dexnoma.errors import ConfigError
+from dexnoma.llvm_order import load_triton_first
 from dexnoma.sim.push import PushConfig, push_trial
 from dexnoma.sim.scene import Scene
 
 
 def open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
-    """An offscreen ``mujoco.Renderer``; a missing OpenGL context is a ``ConfigError``."""
+    """An offscreen ``mujoco.Renderer``; a missing OpenGL context is a ``ConfigError``.
+    Loads triton first where it is installed (``dexnoma.llvm_order``)."""
+    load_triton_first()
     try:
         return mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:
