@@ -38,6 +38,14 @@ def build_parser() -> argparse.ArgumentParser:
         "and grasping.",
     )
     parser.add_argument("--version", action="version", version=f"dexnoma {__version__}")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        metavar="N",
+        help="torch threads (default: OMP_NUM_THREADS if set, else the cores not busy "
+        "with other work: the cores less the 1-minute load average, at least 1)",
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _COMMAND_MODULES:
         importlib.import_module(name).register(subparsers)
@@ -62,6 +70,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
+        from dexnoma.threads import configure_threads
+
+        configure_threads(args.threads)
         return int(args.func(args) or 0)
     except DexnomaError as exc:
         sys.stderr.write(f"dexnoma: error: {exc}\n")
