@@ -2,7 +2,7 @@
 
 Without a display set ``MUJOCO_GL=egl`` (Mesa's EGL works without a GPU) or
 ``MUJOCO_GL=osmesa`` (Debian ``libosmesa6``) before Python starts. PNG and MP4 are
-written with ``imageio`` (MP4 through ``imageio-ffmpeg``), the optional ``render`` extra.
+written with ``imageio`` (MP4 through ``imageio-ffmpeg``), both installed with the package.
 """
 
 from __future__ import annotations
