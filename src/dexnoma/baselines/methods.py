@@ -5,7 +5,10 @@
     candidates = method.candidates(ctx, u_obj, n=200, seed=0)  # (N, 25), object frame
     PushJobConfig(rank_mode=method.rank_mode)                  # how the job picks one
 
-- ``dexnoma``: ``n`` samples of the diffusion model (DDIM), ranked by Eq. 3;
+- ``dexnoma``: ``n`` samples of the diffusion model (DDIM), ranked by Eq. 3 with the
+  run's score (``--rank eq3|eq3+fail``); ``dexnoma-eq3``: the same samples ranked by the
+  paper's Eq. 3 (δ = 0); ``dexnoma-robust``: the same samples ranked by the Eq. 3 terms
+  averaged over K simulated worlds of the reality gap (``--rank-worlds``);
 - ``noranking``: the same samples, a random feasible one (the "w/o ranking" ablation);
 - ``fixed``: the flat "spatula" pose behind the object (one candidate);
 - ``nn``: the successful poses of the training unit with the closest BPS, a random
@@ -69,10 +72,16 @@ CandidatesFn = Callable[[MethodContext, np.ndarray, int, int], np.ndarray]
 
 @dataclass(frozen=True)
 class Method:
+    """A pose source and how the job picks one. ``score``: the Eq. 3 weights of an
+    ``eq3`` method (``None``: the run's ``--rank``); ``worlds``: rank over the K sampled
+    worlds of the reality gap instead of one nominal roll-out."""
+
     name: str
     candidates: CandidatesFn
     rank_mode: str
     description: str
+    score: str | None = None
+    worlds: bool = False
 
 
 def model_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
@@ -106,6 +115,16 @@ def grasp_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -
 
 METHODS: dict[str, Method] = {
     "dexnoma": Method("dexnoma", model_candidates, "eq3", "diffusion samples, Eq. 3 ranking"),
+    "dexnoma-eq3": Method(
+        "dexnoma-eq3", model_candidates, "eq3", "diffusion samples, the paper's Eq. 3", "eq3"
+    ),
+    "dexnoma-robust": Method(
+        "dexnoma-robust",
+        model_candidates,
+        "eq3",
+        "diffusion samples, Eq. 3 averaged over K sampled worlds",
+        worlds=True,
+    ),
     "noranking": Method(
         "noranking", model_candidates, "random", "diffusion samples, a random feasible one"
     ),

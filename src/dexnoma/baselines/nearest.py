@@ -10,6 +10,10 @@ those with at least one successful pose is the neighbour, and its successful pos
 rotated from its canonical frame into the test object's frame. With more than ``n`` poses a
 seeded random subset of ``n`` is kept. The job then picks a random feasible one (paper:
 "we randomly sample hand poses among the feasible planned actions").
+
+An index can be written compactly (``export_index``: float16 BPS and poses, one ``.npz``)
+and read back (``read_index_file``); an index shipped as ``resources/nn_index.npz`` beside
+the shipped model is used when no dataset is given (``shipped_index``).
 """
 
 from __future__ import annotations
@@ -23,6 +27,8 @@ from dexnoma.data.torch_dataset import RetrievalIndex, retrieval_index
 from dexnoma.errors import ConfigError
 
 _INDEX_KEY = "nn_index"
+SHIPPED_INDEX = "nn_index.npz"
+_INDEX_FORMAT = "dexnoma-nn-index-v1"
 
 
 @dataclass
@@ -54,25 +60,77 @@ def load_index(path: str | os.PathLike, split: str = "train") -> RetrievalIndex:
     )
 
 
+def export_index(index: RetrievalIndex, path: str | os.PathLike) -> None:
+    """Write ``index`` to one ``.npz`` (float16 BPS and poses; poses concatenated with a
+    per-unit count), written atomically."""
+    from dexnoma.atomic import atomic_path
+
+    counts = np.array([len(p) for p in index.poses], dtype=np.int32)
+    poses = np.concatenate([np.asarray(p, np.float32) for p in index.poses])
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez_compressed(
+            f,
+            format=np.array(_INDEX_FORMAT),
+            object_id=np.asarray(index.object_id).astype(str),
+            direction_angle=np.asarray(index.direction_angle, np.float32),
+            bps=np.asarray(index.bps, np.float16),
+            poses=poses.astype(np.float16),
+            counts=counts,
+        )
+
+
+def read_index_file(path: str | os.PathLike) -> RetrievalIndex:
+    """The index written by :func:`export_index` (read without pickle), in float64."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if str(z["format"]) != _INDEX_FORMAT:
+                raise KeyError("format")
+            counts = z["counts"]
+            poses = np.split(z["poses"].astype(np.float64), np.cumsum(counts)[:-1])
+            return RetrievalIndex(
+                z["object_id"], z["direction_angle"].astype(np.float64),
+                z["bps"].astype(np.float64), list(poses) if len(counts) else [],
+            )  # fmt: skip
+    except (OSError, KeyError, ValueError) as exc:
+        raise ConfigError(f"{path} is not a dexnoma nn index ({exc}); re-export it") from None
+
+
+def shipped_index() -> RetrievalIndex | None:
+    """The index shipped in ``dexnoma/resources`` beside the model, or ``None``."""
+    from importlib import resources
+
+    path = resources.files("dexnoma").joinpath("resources", SHIPPED_INDEX)
+    return read_index_file(path) if path.is_file() else None
+
+
 def attach_dataset(ctx, data: str | os.PathLike | RetrievalIndex) -> RetrievalIndex:
     """Give ``ctx`` (a :class:`~dexnoma.baselines.methods.MethodContext`) the retrieval
     index of a dataset path (loaded here) or an index already loaded (shared by objects)."""
-    index = data if isinstance(data, RetrievalIndex) else load_index(data)
+    if isinstance(data, RetrievalIndex):
+        index = data
+    elif str(data).endswith(".npz"):
+        index = read_index_file(data)
+    else:
+        index = load_index(data)
     ctx.cache[_INDEX_KEY] = index
     return index
 
 
 def context_index(ctx) -> RetrievalIndex:
-    """The index attached to ``ctx`` (or loaded from a ``data_path`` attribute), else a
-    ``ConfigError`` that names ``--data``."""
+    """The index attached to ``ctx`` (or loaded from a ``data_path`` attribute, or the
+    shipped one), else a ``ConfigError`` that names ``--data``."""
     index = ctx.cache.get(_INDEX_KEY)
     if index is None:
         path = ctx.data_path
         if path is None:
-            raise ConfigError(
-                "method nn needs a dataset to retrieve from; pass --data DATASET "
-                "(a folder made by `dexnoma generate`)"
-            )
+            index = shipped_index()
+            if index is None:
+                raise ConfigError(
+                    "method nn needs a dataset to retrieve from; pass --data DATASET "
+                    "(a folder made by `dexnoma generate`)"
+                )
+            ctx.cache[_INDEX_KEY] = index
+            return index
         index = attach_dataset(ctx, path)
     return index
 

@@ -1,35 +1,54 @@
 """One object's cells of the protocol (``dexnoma.eval.protocol``): plan and rank once on
-the nominal placement, execute on every noisy placement, measure the chosen pose, render
-the first trial.
+the nominal placement in the planning world, execute on every trial's world, measure the
+chosen pose, render the first trial.
 
     run = ObjectRun(entry, config, SharedResources(), methods, out)
     record = run.cell(direction_index, u_world, "dexnoma")     # one JSON-able dict
 
+The planning world is the object as perceived (``objects/perceive.py``) under the reality
+gap, the true mesh in nominal mode; every trial executes on the true mesh, at its noisy
+placement and, under the gap, in its own perturbed physics (``sim/reality.py``). Methods
+with the same pose source share the candidates, the plans and the ranking roll-outs of a
+direction (``dexnoma``, ``dexnoma-eq3``, ``noranking`` differ only in the choice), so
+their comparison is paired; ``seconds`` charges each method the full cost of what it uses.
+
 A record (one line of ``results.jsonl``) holds the object (id, path, kind, extents), the
-direction, the method, the candidates (``num_candidates``, ``num_feasible``,
+direction, the method, ``reality``, the candidates (``num_candidates``, ``num_feasible``,
 ``infeasible_reasons``), the choice (``chosen``, ``chosen_score``, ``chosen_terms``,
-``pose_object_frame``), ``feasible`` (a plan was executed), ``trials`` (placement, success,
-reason, distance, rotation, collisions per trial), ``successes``, ``metrics`` (survey §2 on
-the chosen pose and the candidate set), ``frames`` (PNG paths), ``sampling_seconds`` and
-``seconds`` per stage; ``error`` is the one-line message when the method could not run.
+``pose_object_frame``), ``predicted`` (the ranking's roll-out(s) of the chosen plan in the
+planning world(s)), ``feasible``, ``trials`` (placement, world, success, reason, distance,
+rotation, collisions per trial), ``successes``, ``metrics``, ``frames``,
+``sampling_seconds`` and ``seconds`` per stage; ``error`` is the one-line message when the
+method could not run.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from dexnoma.errors import DexnomaError
-from dexnoma.eval.protocol import ProtocolConfig, cell_seed, trial_placements
-
-
-def _warn(text: str) -> None:
-    sys.stderr.write(f"dexnoma: warning: {text}\n")
+from dexnoma.errors import ConfigError, DexnomaError
+from dexnoma.eval.cell_parts import (
+    pose_metrics,
+    predicted,
+    provenance,
+    render_frames,
+    trial_dict,
+    warn,
+)
+from dexnoma.eval.config import (
+    ProtocolConfig,
+    cell_seed,
+    perception_seed,
+    rank_scales,
+    rank_worlds,
+    trial_placements,
+    trial_worlds,
+)
 
 
 @dataclass
@@ -53,7 +72,7 @@ class SharedResources:
 
 
 class ObjectRun:
-    """One object's scene, job and contexts; runs its cells."""
+    """One object's worlds (planning, executing, the ranking's), job and context."""
 
     def __init__(self, entry, config: ProtocolConfig, shared: SharedResources, methods, out: Path):
         from dexnoma.baselines.methods import MethodContext
@@ -68,41 +87,120 @@ class ObjectRun:
         self.parts = list(convex_decomposition(self.mesh).parts)
         self.extents = [round(float(e), 5) for e in self.mesh.extents]
         self.category = categorize(self.mesh.extents)
-        self.ctx = MethodContext(self.mesh, model_path=config.model, steps=config.steps)
+        self.seen, self.seen_parts = self.mesh, self.parts
+        if config.reality.enabled:
+            from dexnoma.objects.perceive import perceived_mesh, surface_deviation
+
+            seed = perception_seed(config.seed, entry.object_id)
+            self.seen = perceived_mesh(self.mesh, config.reality.perception, seed)
+            self.seen_parts = list(convex_decomposition(self.seen).parts)
+            self.perception_rms = surface_deviation(self.seen, self.mesh)
+        self.ctx = MethodContext(self.seen, model_path=config.model, steps=config.steps)
         shared.prime(self.ctx)
         x, y, yaw_deg = config.nominal
         self.nominal = ObjectPlacement(float(x), float(y), math.radians(yaw_deg))
         self.base = replace(
             PushJobConfig().with_push_distance(config.push_distance), workers=config.workers
         )
-        self.job = PushJob(self.mesh, self.parts, self.base, self.nominal)
-        self._candidates: dict = {}
-        self._sdf = None
+        self.job = PushJob(self.seen, self.seen_parts, self.base, self.nominal)
+        self.true_scene = self.job.scene
+        if config.reality.enabled:
+            from dexnoma.planning.robot import build_arm_scene
+
+            self.true_scene = build_arm_scene(self.mesh, self.parts, self.base.arm, self.base.scene)
+        self._cache: dict = {}
+        self._rank_scenes: list | None = None
+        self._sdf: dict = {}
+
+    def _cached(self, key, fn):
+        """``(value, seconds)`` of ``fn()``, computed once per key."""
+        if key not in self._cache:
+            t0 = time.perf_counter()
+            value = fn()
+            self._cache[key] = (value, time.perf_counter() - t0)
+        return self._cache[key]
 
     def _sample(self, method, d: int, u_obj: np.ndarray, seed: int):
         """Candidates of ``method`` (shared by methods with the same source) and latency."""
         from dexnoma.eval.latency import time_callable
 
-        key = (method.candidates, d)
-        if key not in self._candidates:
+        def make():
             box = {}
 
             def call():
                 box["poses"] = method.candidates(self.ctx, u_obj, self.config.n, seed)
 
             lat = time_callable(call, repeats=1, warmup=0)
-            self._candidates[key] = (np.asarray(box["poses"], dtype=np.float64), lat.mean_s)
-        return self._candidates[key]
+            return np.asarray(box["poses"], dtype=np.float64), lat.mean_s
+
+        return self._cached(("sample", method.candidates, d), make)[0]
+
+    def _plans(self, method, d: int, candidates: np.ndarray, u: np.ndarray):
+        return self._cached(
+            ("plan", method.candidates, d),
+            lambda: self.job.plan_all(candidates, u, self.nominal),
+        )
+
+    def _rank_world_scenes(self) -> list:
+        """K scenes of the perceived mesh scaled per axis (the ranking's geometry draws)."""
+        if self._rank_scenes is None:
+            from dexnoma.objects.perceive import scale_axes
+            from dexnoma.planning.robot import build_arm_scene
+
+            self._rank_scenes = [
+                build_arm_scene(
+                    scale_axes(self.seen, s),
+                    [scale_axes(p, s) for p in self.seen_parts],
+                    self.base.arm,
+                    self.base.scene,
+                )
+                for s in rank_scales(self.config, self.entry.object_id)
+            ]
+        return self._rank_scenes
+
+    def _rollouts(self, method, d: int, plans) -> tuple[list[list], float]:
+        """The ranking roll-outs of every feasible plan: one list per world."""
+        if not method.worlds:
+            return self._cached(
+                ("rollout", method.candidates, d),
+                lambda: [self.job.rollouts(plans, self.nominal)],
+            )
+        from dexnoma.sim.reality import perturbed_scene
+
+        def run_worlds():
+            scenes = self._rank_world_scenes()
+            worlds = rank_worlds(self.config, self.entry.object_id, d)
+            return [
+                self.job.rollouts(plans, w.placement, scene=perturbed_scene(scenes[k], w.physics))
+                for k, w in enumerate(worlds)
+            ]
+
+        return self._cached(("rollout-worlds", method.candidates, d), run_worlds)
+
+    def _trial_scenes(self, d: int, worlds: list):
+        from dexnoma.sim.reality import perturbed_scene
+
+        return self._cached(
+            ("trial-scenes", d),
+            lambda: [
+                self.true_scene if w is None else perturbed_scene(self.true_scene, w)
+                for w in worlds
+            ],
+        )[0]
 
     def cell(self, d: int, u_world: np.ndarray, name: str) -> dict:
         from dexnoma.baselines.methods import get_method
         from dexnoma.planning.execute import execute
+        from dexnoma.planning.push import PushOutcome
+        from dexnoma.planning.world import table_direction
+        from dexnoma.ranking.score import rank_config
 
         cfg = self.config
         method = get_method(name)
         t0 = time.perf_counter()
         seed = cell_seed(cfg.seed, self.entry.object_id, d)
         placements = trial_placements(cfg, self.entry.object_id, d)
+        worlds = trial_worlds(cfg, self.entry.object_id, d)
         record = {
             "object_id": self.entry.object_id,
             "path": self.entry.path,
@@ -113,6 +211,7 @@ class ObjectRun:
             "u_world": [round(float(v), 6) for v in u_world],
             "method": name,
             "rank_mode": method.rank_mode,
+            "reality": cfg.reality.mode,
             "seed": seed,
             "num_trials": cfg.trials,
             "num_candidates": 0,
@@ -122,18 +221,47 @@ class ObjectRun:
             "trials": [],
             "error": None,
         }
+        if cfg.reality.enabled:
+            record["perception_rms_mm"] = round(1e3 * self.perception_rms, 3)
+        timings: dict[str, float] = {}
         try:
+            u = table_direction(u_world)
             u_obj = self.nominal.direction_to_object(u_world)
             candidates, latency = self._sample(method, d, u_obj, seed)
+            if candidates.ndim != 2 or candidates.shape[0] == 0:
+                raise ConfigError("push needs at least one candidate pose (N, 25)")
             record["sampling_seconds"] = round(latency, 4)
             record["sampling_seconds_per_pose"] = round(latency / max(len(candidates), 1), 6)
-            record.update(self._provenance(name))
-            self.job.set_config(replace(self.base, rank_mode=method.rank_mode, seed=seed))
-            outcome = self.job.run(candidates, u_world, self.nominal, actual=placements[0])
+            record.update(provenance(name, cfg, self.ctx))
+            score = rank_config(method.score or cfg.rank, self.base.rank)
+            self.job.set_config(
+                replace(self.base, rank_mode=method.rank_mode, seed=seed, rank=score)
+            )
+            plans, timings["plan"] = self._plans(method, d, candidates, u)
+            terms: list = [None] * len(plans)
+            scores = np.full(len(plans), np.nan)
+            rolls = None
+            if method.rank_mode == "eq3":
+                rolls, timings["rank"] = self._rollouts(method, d, plans)
+                terms, scores = self.job.score(plans, rolls, u)
+            chosen = self.job.choose(plans, scores)
         except DexnomaError as exc:
             record["error"] = str(exc)
             record["seconds"] = {"total": round(time.perf_counter() - t0, 3)}
             return record
+        results: list = [None] * len(placements)
+        traj = None
+        if chosen is not None:
+            t1 = time.perf_counter()
+            traj = self.job.timed(plans[chosen])
+            scenes = self._trial_scenes(d, worlds)
+            results = [
+                execute(scenes[i], traj, pl, u, self.job.config.execute)
+                for i, pl in enumerate(placements)
+            ]
+            timings["execute"] = time.perf_counter() - t1
+            record["predicted"] = self._predicted(method, d, plans, chosen, rolls)
+        outcome = PushOutcome(plans, terms, scores, chosen, traj, results[0], timings)
         summary = outcome.summary()
         record.update(
             num_candidates=summary["num_candidates"],
@@ -142,124 +270,43 @@ class ObjectRun:
             chosen=summary["chosen"],
             chosen_score=summary["chosen_score"],
             chosen_terms=summary["chosen_terms"],
-            feasible=outcome.chosen is not None,
+            feasible=chosen is not None,
         )
-        results = []
-        if outcome.chosen is not None:
-            results.append(outcome.execution)
-            for pl in placements[1:]:
-                results.append(
-                    execute(
-                        self.job.scene, outcome.trajectory, pl, u_world, self.job.config.execute
-                    )
-                )
-        results += [None] * (len(placements) - len(results))
         record["trials"] = [
-            _trial(i, pl, r) for i, (pl, r) in enumerate(zip(placements, results, strict=True))
+            trial_dict(i, pl, r, w)
+            for i, (pl, r, w) in enumerate(zip(placements, results, worlds, strict=True))
         ]
         record["successes"] = int(sum(t["success"] for t in record["trials"]))
-        if outcome.chosen is not None:
-            record["pose_object_frame"] = [round(float(v), 6) for v in candidates[outcome.chosen]]
+        if chosen is not None:
+            record["pose_object_frame"] = [round(float(v), 6) for v in candidates[chosen]]
             if cfg.metrics:
-                record["metrics"] = self._metrics(candidates, outcome.chosen)
+                hand = self.ctx.hand()
+                record["metrics"] = pose_metrics(hand, self.seen, self._sdf, candidates, chosen)
             if cfg.frames and self.shared.frames_ok:
-                record["frames"] = self._frames(record, outcome, placements[0], u_world)
-        record["seconds"] = {k: round(v, 3) for k, v in outcome.timings.items()}
+                record["frames"] = self._frames(record, plans[chosen], traj, results[0],
+                                                placements[0], u_world)  # fmt: skip
+        record["seconds"] = {k: round(v, 3) for k, v in timings.items()}
         record["seconds"]["sample"] = round(latency, 3)
         record["seconds"]["total"] = round(time.perf_counter() - t0, 3)
         return record
 
-    def _provenance(self, name: str) -> dict:
-        if name in ("dexnoma", "noranking"):
-            return {"model": self.config.model or "shipped", "steps": self.config.steps}
-        if name == "nn":
-            found = self.ctx.cache.get("nn_last")
-            return {
-                "data": self.config.data,
-                "neighbour": None
-                if found is None
-                else {
-                    "object_id": found.object_id,
-                    "direction_deg": round(math.degrees(found.direction_angle), 3),
-                    "bps_distance": round(found.distance, 5),
-                },
-            }
-        if name == "grasp":
-            from dexnoma.baselines.grasp import GraspBaselineConfig
+    def _predicted(self, method, d: int, plans, chosen: int, rolls) -> dict | None:
+        """The ranking's prediction for the chosen plan: its roll-out(s) in the planning
+        world(s); for a method that does not rank, the shared roll-outs of its source or
+        one roll-out of the chosen plan."""
+        if rolls is None:
+            shared = self._cache.get(("rollout", method.candidates, d))
+            if shared is None:
+                return predicted(self.job.rollouts([plans[chosen]], self.nominal))
+            rolls = shared[0]
+        return predicted([w[chosen] for w in rolls])
 
-            return {"grasp": asdict(GraspBaselineConfig())}
-        return {}
-
-    def _metrics(self, candidates: np.ndarray, chosen: int) -> dict:
-        """Survey §2 metrics: the chosen pose (penetration, contacts, Q1; object frame) and
-        the diversity of the candidate set."""
-        from dexnoma.eval.contacts import contact_stats
-        from dexnoma.eval.diversity import pose_diversity
-        from dexnoma.eval.penetration import penetration_depth
-        from dexnoma.eval.wrench import hand_q1
-        from dexnoma.objects.sdf import ObjectSDF
-
-        if self._sdf is None:
-            self._sdf = ObjectSDF.from_mesh(self.mesh, resolution=64)
-        hand = self.ctx.hand()
-        pose = candidates[chosen][None]
-        depth = penetration_depth(hand, pose, self._sdf)
-        contacts = contact_stats(hand, pose, self._sdf)
-        out = {
-            "penetration_depth": round(float(depth.max_depth[0]), 6),
-            "num_contacts": int(contacts.num_contacts[0]),
-            "contact_ratio": round(float(contacts.contact_ratio[0]), 4),
-            "q1": round(float(hand_q1(hand, pose, self._sdf)[0]), 5),
-        }
-        if len(candidates) >= 2:
-            div = pose_diversity(candidates)
-            out.update(
-                candidates_translation_std=round(float(div.translation_std), 5),
-                candidates_rotation_std=round(float(div.rotation_std), 5),
-                candidates_joint_std=round(float(div.joint_std), 5),
-                candidates_cluster_entropy=round(float(div.cluster_entropy), 4),
+    def _frames(self, record, plan, traj, ex, placement, u_world) -> dict:
+        try:
+            return render_frames(
+                self.true_scene, record, plan, traj, ex, placement, u_world, self.out
             )
-        return out
-
-    def _frames(self, record: dict, outcome, placement, u_world) -> dict:
-        """PNGs of the first trial: the pre-contact configuration and the final state."""
-        from dexnoma.viz.arm_render import render_configuration
-
-        plan, traj, ex = outcome.plans[outcome.chosen], outcome.trajectory, outcome.execution
-        stem = f"{record['object_id']}_d{record['direction_index']}_{record['method']}"
-        folder = self.out / "frames"
-        folder.mkdir(parents=True, exist_ok=True)
-        center = np.array([placement.x, placement.y, 0.0])
-        shots = {
-            "pre_contact": (plan.descend[-1], plan.q_hand, placement.qpos()),
-            "final": (traj.arm[-1], traj.hand[-1], np.asarray(ex.final_object_pose)),
-        }
-        written = {}
-        for what, (q_arm, q_hand, obj) in shots.items():
-            path = folder / f"{stem}_{what}.png"
-            try:
-                render_configuration(self.job.scene, q_arm, q_hand, obj, path, center, u_world)
-            except (DexnomaError, RuntimeError) as exc:  # no OpenGL: results still count
-                _warn(f"no frames rendered ({exc}); continuing without them")
-                self.shared.frames_ok = False
-                return written
-            written[what] = str(path.relative_to(self.out))
-        return written
-
-
-def _trial(i: int, placement, result) -> dict:
-    out = {"index": i, "placement": {k: round(v, 5) for k, v in placement.to_dict().items()}}
-    if result is None:
-        out.update(success=False, reason="infeasible")
-        return out
-    out.update(
-        success=bool(result.success),
-        reason=result.reason,
-        distance_to_target=round(float(result.distance_to_target), 4),
-        rotation_deg=round(float(result.rotation_deg), 2),
-        tilt_deg=round(float(result.tilt_deg), 2),
-        collision=bool(result.collision),
-        collisions=list(result.collisions),
-        contact_fraction=round(float(result.hand_object_contact_fraction), 3),
-    )
-    return out
+        except (DexnomaError, RuntimeError) as exc:  # no OpenGL: results still count
+            warn(f"no frames rendered ({exc}); continuing without them")
+            self.shared.frames_ok = False
+            return {}

@@ -22,92 +22,27 @@ with the same settings skips the finished ones.
 
 from __future__ import annotations
 
-import hashlib
 import json
-import math
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from dexnoma.errors import ConfigError, DexnomaError
+from dexnoma.eval.cells import ObjectRun, SharedResources
+from dexnoma.eval.config import (  # noqa: F401  (the protocol's public names)
+    DEFAULT_METHODS,
+    NoiseConfig,
+    ProtocolConfig,
+    cell_seed,
+    direction_vectors,
+    trial_placements,
+    trial_worlds,
+)
 
-DEFAULT_METHODS = ("dexnoma", "nn", "noranking", "fixed", "grasp")
 RESULTS_NAME = "results.jsonl"
 CONFIG_NAME = "config.json"
-
-
-@dataclass(frozen=True)
-class NoiseConfig:
-    """Placement noise per trial: uniform in ``±xy`` m on x and y and ``±yaw_deg`` about z."""
-
-    xy: float = 0.01
-    yaw_deg: float = 5.0
-
-
-@dataclass(frozen=True)
-class ProtocolConfig:
-    """Everything that decides a protocol run (saved as ``REPORT/config.json``).
-
-    ``nominal``: the object's placement ``(x, y, yaw_deg)`` the plans are made for; ``n``:
-    candidates sampled per cell by the model methods (and the cap of ``nn``); ``data``: the
-    dataset ``nn`` retrieves from; ``frames``: render the first trial of every feasible
-    cell; ``metrics``: survey metrics of the chosen pose (penetration, contacts, Q1).
-    """
-
-    methods: tuple[str, ...] = DEFAULT_METHODS
-    directions: int = 3
-    trials: int = 5
-    n: int = 200
-    push_distance: float = 0.2
-    nominal: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    noise: NoiseConfig = field(default_factory=NoiseConfig)
-    seed: int = 0
-    model: str | None = None
-    steps: int = 10
-    data: str | None = None
-    workers: int | None = None
-    frames: bool = True
-    metrics: bool = True
-
-    def validate(self) -> None:
-        from dexnoma.baselines.methods import get_method
-
-        if not self.methods:
-            raise ConfigError("--methods is empty; valid: dexnoma, nn, noranking, fixed, grasp")
-        for name in self.methods:
-            get_method(name)
-        if len(set(self.methods)) != len(self.methods):
-            raise ConfigError(f"--methods lists a method twice: {','.join(self.methods)}")
-        for name, value, low in (
-            ("--directions", self.directions, 1),
-            ("--trials", self.trials, 1),
-            ("--n", self.n, 1),
-            ("--steps", self.steps, 1),
-        ):
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
-        if not (0.0 < self.push_distance <= 0.5):
-            raise ConfigError(f"push distance must be in (0, 0.5] m, got {self.push_distance}")
-        if self.noise.xy < 0 or self.noise.yaw_deg < 0 or self.noise.xy > 0.05:
-            raise ConfigError("placement noise must be >= 0 (and at most 5 cm in x, y)")
-
-    def resume_key(self) -> dict:
-        """The settings a report folder is bound to (methods and objects may be added)."""
-        d = asdict(self)
-        for k in ("methods", "data", "workers", "frames", "metrics"):
-            d.pop(k)
-        d["nominal"] = list(d["nominal"])
-        return d
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["methods"] = list(self.methods)
-        d["nominal"] = list(self.nominal)
-        return d
 
 
 @dataclass
@@ -122,41 +57,6 @@ class ProtocolResult:
     skipped_methods: dict[str, str]
     seconds: float
     new_cells: int = 0
-
-
-def direction_vectors(k: int) -> list[np.ndarray]:
-    """``k`` world push directions ``(3,)`` evenly spaced on the circle, starting at +x."""
-    from dexnoma.data.units import direction_angles
-
-    return [np.array([math.cos(a), math.sin(a), 0.0]) for a in direction_angles(k)]
-
-
-def _hash_seed(*parts) -> int:
-    digest = hashlib.sha256(":".join(str(p) for p in parts).encode()).digest()
-    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
-
-
-def cell_seed(seed: int, object_id: str, direction_index: int) -> int:
-    """The seed of one (object, direction): the same for every method (paired samples)."""
-    return _hash_seed(seed, object_id, direction_index)
-
-
-def trial_placements(config: ProtocolConfig, object_id: str, direction_index: int) -> list:
-    """The ``trials`` noisy placements of one (object, direction), the same for every
-    method: nominal + uniform noise, seeded by (seed, object, direction)."""
-    from dexnoma.planning.world import ObjectPlacement
-
-    x, y, yaw_deg = config.nominal
-    rng = np.random.default_rng(_hash_seed("placement", config.seed, object_id, direction_index))
-    noise = rng.uniform(-1.0, 1.0, size=(config.trials, 3))
-    return [
-        ObjectPlacement(
-            float(x + config.noise.xy * nx),
-            float(y + config.noise.xy * ny),
-            float(math.radians(yaw_deg + config.noise.yaw_deg * nyaw)),
-        )
-        for nx, ny, nyaw in noise
-    ]
 
 
 # ------------------------------------------------------------------ the results log
@@ -245,19 +145,24 @@ def _preflight(config: ProtocolConfig, shared) -> tuple[list[str], dict[str, str
 
     methods, skipped = [], {}
     shared.hand = load_hand("allegro")
-    if any(m in ("dexnoma", "noranking") for m in config.methods):
+    if any(m.startswith("dexnoma") or m == "noranking" for m in config.methods):
         from dexnoma.generative.checkpoint import load_model
 
         shared.model = load_model(config.model)  # a bad --model is an error (exit 2)
     for name in config.methods:
         if name == "nn":
-            if config.data is None:
-                skipped[name] = "needs --data DATASET (a dataset to retrieve from)"
-                _warn(f"method nn skipped: it {skipped[name]}")
-                continue
-            from dexnoma.baselines.nearest import load_index
+            from dexnoma.baselines.nearest import load_index, read_index_file, shipped_index
 
-            shared.nn_index = load_index(config.data)  # a bad --data is an error (exit 2)
+            if config.data is None:
+                shared.nn_index = shipped_index()
+                if shared.nn_index is None:
+                    skipped[name] = "needs --data DATASET (no index is shipped with the model)"
+                    _warn(f"method nn skipped: it {skipped[name]}")
+                    continue
+            elif str(config.data).endswith(".npz"):
+                shared.nn_index = read_index_file(config.data)
+            else:
+                shared.nn_index = load_index(config.data)  # a bad --data is an error (exit 2)
         methods.append(name)
     return methods, skipped
 
@@ -277,7 +182,6 @@ def run_protocol(
     directions × methods.
     """
     from dexnoma.data.units import list_objects
-    from dexnoma.eval.cells import ObjectRun, SharedResources
 
     config.validate()
     t0 = time.perf_counter()

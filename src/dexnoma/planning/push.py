@@ -7,7 +7,8 @@
 1. Plan each candidate with the arm (``CandidatePlanner``: IK, collision checks, OMPL);
    infeasible ones keep their reason.
 2. Rank (``rank="eq3"``): simulate every feasible plan with the full arm and hand
-   (threads, one ``MjData`` each) and score it with Eq. 3; the lowest V wins.
+   (threads, one ``MjData`` each) and score it with Eq. 3; the lowest V wins
+   (``score`` averages the terms over several simulated worlds when given several).
    ``rank="random"`` picks a feasible plan uniformly (the "w/o ranking" ablation) and
    ``rank="first"`` the first feasible one (a single fixed pose).
 3. Execute the chosen plan on ``actual`` (the object's true placement; default the
@@ -29,9 +30,9 @@ from dexnoma.planning.plan import CandidatePlan, CandidatePlanner, PlanConfig
 from dexnoma.planning.robot import ArmConfig
 from dexnoma.planning.trajectory import JointTrajectory, TimingConfig, time_plan
 from dexnoma.planning.world import ObjectPlacement, table_direction
-from dexnoma.ranking.score import RankConfig, score_terms, select
+from dexnoma.ranking.score import RankConfig, mean_terms, select
 from dexnoma.sim.parallel import default_workers
-from dexnoma.sim.scene import SceneConfig
+from dexnoma.sim.scene import Scene, SceneConfig
 
 RANK_MODES = ("eq3", "random", "first")
 
@@ -162,18 +163,21 @@ class PushJob:
         self,
         plans: list[CandidatePlan],
         placement: ObjectPlacement,
+        scene: Scene | None = None,
     ) -> list[ExecutionResult | None]:
         """Simulate every feasible plan with the arm (threads); ``None`` for infeasible.
 
         A roll-out starts at the approach pose (the free-space approach is checked by the
-        planner, and skipping it halves the simulated time)."""
+        planner, and skipping it halves the simulated time). ``scene``: the world to
+        simulate in (default this job's; a perturbed copy for ranking under a gap)."""
         idx = [i for i, p in enumerate(plans) if p.feasible]
         workers = default_workers() if self.config.workers is None else self.config.workers
+        scene = self.scene if scene is None else scene
 
         def one(i: int) -> ExecutionResult:
             p = plans[i]
             traj = self.timed(p).starting_at("descend")  # the approach is checked already
-            return execute(self.scene, traj, placement, p.u_world, self.config.execute)
+            return execute(scene, traj, placement, p.u_world, self.config.execute)
 
         out: list[ExecutionResult | None] = [None] * len(plans)
         if workers <= 1 or len(idx) <= 1:
@@ -185,6 +189,28 @@ class PushJob:
             out[i] = r
         return out
 
+    def score(
+        self, plans: list[CandidatePlan], worlds: list[list], u_world: np.ndarray
+    ) -> tuple[list, np.ndarray]:
+        """Eq. 3 terms of every plan averaged over the roll-outs ``worlds`` (one list of
+        :meth:`rollouts` results per world) and their scores ``(N,)`` (NaN: infeasible)."""
+        palms = [p.T_world_palm for p in plans]
+        terms = mean_terms(worlds, palms, u_world, self.scene.hand.palm_normal)
+        scores = np.array([np.nan if t is None else self.config.rank.score(t) for t in terms])
+        return terms, scores
+
+    def choose(self, plans: list[CandidatePlan], scores: np.ndarray | None) -> int | None:
+        """The plan this job's ``rank_mode`` picks: the lowest score (``eq3``), a seeded
+        random feasible one (``random``) or the first feasible (``first``)."""
+        feasible = np.array([p.feasible for p in plans], dtype=bool)
+        if self.config.rank_mode == "eq3":
+            return select(scores, feasible)
+        if not feasible.any():
+            return None
+        ids = np.flatnonzero(feasible)
+        rng = np.random.default_rng(self.config.seed)
+        return int(ids[0] if self.config.rank_mode == "first" else rng.choice(ids))
+
     def run(
         self,
         candidates: np.ndarray,
@@ -194,12 +220,14 @@ class PushJob:
         q_start: np.ndarray | None = None,
         data: mujoco.MjData | None = None,
         recorder=None,
+        execute_scene: Scene | None = None,
     ) -> PushOutcome:
         """Plan, rank and execute a push of ``placement``'s object along ``u_world``.
 
         ``actual``: where the object really is at execution (noise trials). ``data``: an
         ``MjData`` of this job's scene to continue (multi-step); the execution then starts
-        from its state instead of a reset.
+        from its state instead of a reset. ``execute_scene``: the world that executes
+        (the true mesh, perturbed physics: ``dexnoma.sim.reality``); default this job's.
         """
         cfg = self.config
         u = table_direction(u_world)
@@ -211,30 +239,20 @@ class PushJob:
         t0 = time.perf_counter()
         plans = self.plan_all(candidates, u, placement, q_start)
         timings["plan"] = time.perf_counter() - t0
-        feasible = np.array([p.feasible for p in plans], dtype=bool)
         terms: list[dict | None] = [None] * len(plans)
         scores = np.full(len(plans), np.nan)
         t0 = time.perf_counter()
         if cfg.rank_mode == "eq3":
-            palm_normal = self.scene.hand.palm_normal
-            for i, r in enumerate(self.rollouts(plans, placement)):
-                if r is not None:
-                    terms[i] = score_terms(r, plans[i].T_world_palm, u, palm_normal)
-                    scores[i] = cfg.rank.score(terms[i])
-            chosen = select(scores, feasible)
-        elif feasible.any():
-            ids = np.flatnonzero(feasible)
-            rng = np.random.default_rng(cfg.seed)
-            chosen = int(ids[0] if cfg.rank_mode == "first" else rng.choice(ids))
-        else:
-            chosen = None
+            terms, scores = self.score(plans, [self.rollouts(plans, placement)], u)
+        chosen = self.choose(plans, scores)
         timings["rank"] = time.perf_counter() - t0
         traj = result = None
         if chosen is not None:
             t0 = time.perf_counter()
             traj = self.timed(plans[chosen])
+            scene = self.scene if execute_scene is None else execute_scene
             result = execute(
-                self.scene, traj, actual or placement, u, cfg.execute, recorder=recorder, data=data
+                scene, traj, actual or placement, u, cfg.execute, recorder=recorder, data=data
             )
             timings["execute"] = time.perf_counter() - t0
         return PushOutcome(plans, terms, scores, chosen, traj, result, timings)

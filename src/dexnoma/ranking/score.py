@@ -75,3 +75,48 @@ def select(scores: np.ndarray, feasible: np.ndarray) -> int | None:
     if not np.isfinite(scores).any():
         return None
     return int(np.argmin(scores))
+
+
+def mean_terms(
+    worlds: list[list], palms: list[np.ndarray], u_world: np.ndarray, palm_normal=(1.0, 0.0, 0.0)
+) -> list[dict[str, float] | None]:
+    """Eq. 3's terms per candidate averaged over roll-outs in several worlds.
+
+    ``worlds``: one list per world of ``ExecutionResult`` (``None`` where the candidate
+    was not simulated: infeasible); ``palms``: the candidates' ``T_world_palm (4, 4)``.
+    With one world this is :func:`score_terms` of each result; with K it is the mean of
+    each term over the K roll-outs (``l_coll``, ``l_fail`` become frequencies) plus
+    ``p_success``, the fraction of the K roll-outs that succeeded.
+    """
+    out: list[dict[str, float] | None] = []
+    for i, T in enumerate(palms):
+        runs = [w[i] for w in worlds if w[i] is not None]
+        if not runs:
+            out.append(None)
+            continue
+        each = [score_terms(r, T, u_world, palm_normal) for r in runs]
+        terms = (
+            each[0]
+            if len(each) == 1
+            else {k: float(np.mean([e[k] for e in each])) for k in each[0]}
+        )
+        if len(worlds) > 1:
+            terms["p_success"] = float(np.mean([bool(r.success) for r in runs]))
+        out.append(terms)
+    return out
+
+
+RANK_SCORES = ("eq3", "eq3+fail")
+
+
+def rank_config(name: str, base: RankConfig | None = None) -> RankConfig:
+    """The weights of a named score: ``eq3`` is the paper's Eq. 3 (δ = 0), ``eq3+fail``
+    adds ``δ·L_fail`` (δ of ``base``, default 1)."""
+    from dataclasses import replace
+
+    base = RankConfig() if base is None else base
+    if name == "eq3":
+        return replace(base, delta=0.0)
+    if name == "eq3+fail":
+        return base if base.delta > 0 else replace(base, delta=RankConfig().delta)
+    raise ConfigError(f"--rank {name!r}: use {' or '.join(RANK_SCORES)}")

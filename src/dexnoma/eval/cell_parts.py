@@ -1,0 +1,127 @@
+"""The parts of a protocol record that do not decide it: the per-trial dict, the method's
+provenance, the survey metrics of the chosen pose and the rendered frames
+(``dexnoma.eval.cells`` assembles the record)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+
+def warn(text: str) -> None:
+    sys.stderr.write(f"dexnoma: warning: {text}\n")
+
+
+def trial_dict(i: int, placement, result, world=None) -> dict:
+    """One trial of a record: placement, outcome and, under the gap, its physics draw."""
+    out = {"index": i, "placement": {k: round(v, 5) for k, v in placement.to_dict().items()}}
+    if world is not None:
+        out["world"] = world.to_dict()
+    if result is None:
+        out.update(success=False, reason="infeasible")
+        return out
+    out.update(
+        success=bool(result.success),
+        reason=result.reason,
+        distance_to_target=round(float(result.distance_to_target), 4),
+        rotation_deg=round(float(result.rotation_deg), 2),
+        tilt_deg=round(float(result.tilt_deg), 2),
+        collision=bool(result.collision),
+        collisions=list(result.collisions),
+        contact_fraction=round(float(result.hand_object_contact_fraction), 3),
+    )
+    return out
+
+
+def predicted(results: list) -> dict | None:
+    """What the ranking's roll-out(s) of the chosen plan predicted: ``p_success`` (the
+    fraction of roll-outs that succeeded), mean ``l_goal`` (m) and the roll-outs' count."""
+    runs = [r for r in results if r is not None]
+    if not runs:
+        return None
+    return {
+        "p_success": round(float(np.mean([bool(r.success) for r in runs])), 4),
+        "l_goal": round(float(np.mean([r.distance_to_target for r in runs])), 4),
+        "rollouts": len(runs),
+    }
+
+
+def provenance(name: str, config, ctx) -> dict:
+    """Where a method's candidates came from (model, dataset and neighbour, grasp setup)."""
+    if name.startswith("dexnoma") or name == "noranking":
+        return {"model": config.model or "shipped", "steps": config.steps}
+    if name == "nn":
+        found = ctx.cache.get("nn_last")
+        return {
+            "data": config.data or "shipped",
+            "neighbour": None
+            if found is None
+            else {
+                "object_id": found.object_id,
+                "direction_deg": round(math.degrees(found.direction_angle), 3),
+                "bps_distance": round(found.distance, 5),
+            },
+        }
+    if name == "grasp":
+        from dexnoma.baselines.grasp import GraspBaselineConfig
+
+        return {"grasp": asdict(GraspBaselineConfig()), "grasp_filtered": False}
+    return {}
+
+
+def pose_metrics(hand, mesh, sdf_box: dict, candidates: np.ndarray, chosen: int) -> dict:
+    """Survey §2 metrics: the chosen pose (penetration, contacts, Q1; object frame of
+    ``mesh``) and the diversity of the candidate set. ``sdf_box`` caches the SDF."""
+    from dexnoma.eval.contacts import contact_stats
+    from dexnoma.eval.diversity import pose_diversity
+    from dexnoma.eval.penetration import penetration_depth
+    from dexnoma.eval.wrench import hand_q1
+    from dexnoma.objects.sdf import ObjectSDF
+
+    if "sdf" not in sdf_box:
+        sdf_box["sdf"] = ObjectSDF.from_mesh(mesh, resolution=64)
+    sdf = sdf_box["sdf"]
+    pose = candidates[chosen][None]
+    depth = penetration_depth(hand, pose, sdf)
+    contacts = contact_stats(hand, pose, sdf)
+    out = {
+        "penetration_depth": round(float(depth.max_depth[0]), 6),
+        "num_contacts": int(contacts.num_contacts[0]),
+        "contact_ratio": round(float(contacts.contact_ratio[0]), 4),
+        "q1": round(float(hand_q1(hand, pose, sdf)[0]), 5),
+    }
+    if len(candidates) >= 2:
+        div = pose_diversity(candidates)
+        out.update(
+            candidates_translation_std=round(float(div.translation_std), 5),
+            candidates_rotation_std=round(float(div.rotation_std), 5),
+            candidates_joint_std=round(float(div.joint_std), 5),
+            candidates_cluster_entropy=round(float(div.cluster_entropy), 4),
+        )
+    return out
+
+
+def render_frames(scene, record: dict, plan, traj, ex, placement, u_world, out: Path) -> dict:
+    """PNGs of the first trial in ``scene`` (the executing world): the pre-contact
+    configuration and the final state. Raises ``RuntimeError``/``DexnomaError`` without
+    OpenGL (the caller stops rendering)."""
+    from dexnoma.viz.arm_render import render_configuration
+
+    stem = f"{record['object_id']}_d{record['direction_index']}_{record['method']}"
+    folder = out / "frames"
+    folder.mkdir(parents=True, exist_ok=True)
+    center = np.array([placement.x, placement.y, 0.0])
+    shots = {
+        "pre_contact": (plan.descend[-1], plan.q_hand, placement.qpos()),
+        "final": (traj.arm[-1], traj.hand[-1], np.asarray(ex.final_object_pose)),
+    }
+    written = {}
+    for what, (q_arm, q_hand, obj) in shots.items():
+        path = folder / f"{stem}_{what}.png"
+        render_configuration(scene, q_arm, q_hand, obj, path, center, u_world)
+        written[what] = str(path.relative_to(out))
+    return written

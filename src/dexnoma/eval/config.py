@@ -1,0 +1,196 @@
+"""What decides a protocol run, and its seeded draws (``dexnoma.eval.protocol`` runs it).
+
+    config = ProtocolConfig(methods=("dexnoma", "noranking"), reality=RealityGap("gap"))
+    placements = trial_placements(config, "mug", 1)      # T ObjectPlacements, every method
+    worlds = trial_worlds(config, "mug", 1)              # T PhysicsDraws (None: nominal)
+    rank_worlds(config, "mug", 1)                        # K (PhysicsDraw, placement, scale)
+
+Every draw is seeded by ``(seed, object, direction[, trial])`` only, never by the method,
+so all methods meet the same placements and worlds (paired comparisons). The ranking's own
+worlds (``dexnoma-robust``) come from a separate stream, independent of the evaluation's.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from dexnoma.errors import ConfigError
+from dexnoma.sim.reality import PhysicsDraw, RealityGap, draw_physics
+
+DEFAULT_METHODS = ("dexnoma", "nn", "noranking", "fixed", "grasp")
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Placement noise per trial: uniform in ``±xy`` m on x and y and ``±yaw_deg`` about z."""
+
+    xy: float = 0.01
+    yaw_deg: float = 5.0
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    """Everything that decides a protocol run (saved as ``REPORT/config.json``).
+
+    ``nominal``: the object's placement ``(x, y, yaw_deg)`` the plans are made for; ``n``:
+    candidates sampled per cell by the model methods (and the cap of ``nn``); ``data``: the
+    dataset ``nn`` retrieves from (default the shipped index); ``frames``: render the first
+    trial of every feasible cell; ``metrics``: survey metrics of the chosen pose;
+    ``reality``: the gap between the planning and the executing world
+    (``dexnoma.sim.reality``); ``rank``: the score of ``dexnoma`` and ``dexnoma-robust``
+    (``eq3`` or ``eq3+fail``); ``rank_worlds``: K, the sampled worlds of ``dexnoma-robust``.
+    """
+
+    methods: tuple[str, ...] = DEFAULT_METHODS
+    directions: int = 3
+    trials: int = 5
+    n: int = 200
+    push_distance: float = 0.2
+    nominal: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    seed: int = 0
+    model: str | None = None
+    steps: int = 10
+    data: str | None = None
+    workers: int | None = None
+    frames: bool = True
+    metrics: bool = True
+    reality: RealityGap = field(default_factory=RealityGap)
+    rank: str = "eq3+fail"
+    rank_worlds: int = 4
+
+    def validate(self) -> None:
+        from dexnoma.baselines.methods import METHODS, get_method
+        from dexnoma.ranking.score import rank_config
+
+        if not self.methods:
+            raise ConfigError(f"--methods is empty; valid: {', '.join(METHODS)}")
+        for name in self.methods:
+            get_method(name)
+        if len(set(self.methods)) != len(self.methods):
+            raise ConfigError(f"--methods lists a method twice: {','.join(self.methods)}")
+        for name, value, low in (
+            ("--directions", self.directions, 1),
+            ("--trials", self.trials, 1),
+            ("--n", self.n, 1),
+            ("--steps", self.steps, 1),
+            ("--rank-worlds", self.rank_worlds, 1),
+        ):
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
+        if not (0.0 < self.push_distance <= 0.5):
+            raise ConfigError(f"push distance must be in (0, 0.5] m, got {self.push_distance}")
+        if self.noise.xy < 0 or self.noise.yaw_deg < 0 or self.noise.xy > 0.05:
+            raise ConfigError("placement noise must be >= 0 (and at most 5 cm in x, y)")
+        self.reality.validate()
+        rank_config(self.rank)
+
+    def resume_key(self) -> dict:
+        """The settings a report folder is bound to (methods and objects may be added)."""
+        d = asdict(self)
+        for k in ("methods", "data", "workers", "frames", "metrics"):
+            d.pop(k)
+        d["nominal"] = list(d["nominal"])
+        return d
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["methods"] = list(self.methods)
+        d["nominal"] = list(self.nominal)
+        return d
+
+
+def direction_vectors(k: int) -> list[np.ndarray]:
+    """``k`` world push directions ``(3,)`` evenly spaced on the circle, starting at +x."""
+    from dexnoma.data.units import direction_angles
+
+    return [np.array([math.cos(a), math.sin(a), 0.0]) for a in direction_angles(k)]
+
+
+def hash_seed(*parts) -> int:
+    """A 31-bit seed from any parts (sha256 of their ``str``, joined by ``:``)."""
+    digest = hashlib.sha256(":".join(str(p) for p in parts).encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+def cell_seed(seed: int, object_id: str, direction_index: int) -> int:
+    """The seed of one (object, direction): the same for every method (paired samples)."""
+    return hash_seed(seed, object_id, direction_index)
+
+
+def perception_seed(seed: int, object_id: str) -> int:
+    """The seed of an object's perceived mesh (one view per object, every method)."""
+    return hash_seed("perceive", seed, object_id)
+
+
+def _placements(config: ProtocolConfig, rng: np.random.Generator, count: int) -> list:
+    from dexnoma.planning.world import ObjectPlacement
+
+    x, y, yaw_deg = config.nominal
+    noise = rng.uniform(-1.0, 1.0, size=(count, 3))
+    return [
+        ObjectPlacement(
+            float(x + config.noise.xy * nx),
+            float(y + config.noise.xy * ny),
+            float(math.radians(yaw_deg + config.noise.yaw_deg * nyaw)),
+        )
+        for nx, ny, nyaw in noise
+    ]
+
+
+def trial_placements(config: ProtocolConfig, object_id: str, direction_index: int) -> list:
+    """The ``trials`` noisy placements of one (object, direction), the same for every
+    method: nominal + uniform noise, seeded by (seed, object, direction)."""
+    rng = np.random.default_rng(hash_seed("placement", config.seed, object_id, direction_index))
+    return _placements(config, rng, config.trials)
+
+
+def trial_worlds(
+    config: ProtocolConfig, object_id: str, direction_index: int
+) -> list[PhysicsDraw | None]:
+    """The physics of each trial of one (object, direction) under the gap (``None`` for
+    every trial in nominal mode); seeded per trial, the same for every method."""
+    if not config.reality.enabled:
+        return [None] * config.trials
+    return [
+        draw_physics(
+            config.reality.physics,
+            np.random.default_rng(hash_seed("world", config.seed, object_id, direction_index, t)),
+        )
+        for t in range(config.trials)
+    ]
+
+
+@dataclass(frozen=True)
+class RankWorld:
+    """One world the gap-aware ranking simulates in: physics, placement, mesh scale (3,)."""
+
+    physics: PhysicsDraw
+    placement: object
+    scale: tuple[float, float, float]
+
+
+def rank_scales(config: ProtocolConfig, object_id: str) -> list[tuple[float, float, float]]:
+    """K per-axis scales of the perceived mesh for the ranking's worlds (one scene each,
+    compiled once per object), from the perception range."""
+    rng = np.random.default_rng(hash_seed("rank-scale", config.seed, object_id))
+    lo, hi = config.reality.perception.scale
+    return [tuple(float(v) for v in rng.uniform(lo, hi, 3)) for _ in range(config.rank_worlds)]
+
+
+def rank_worlds(config: ProtocolConfig, object_id: str, direction_index: int) -> list[RankWorld]:
+    """The K worlds of ``dexnoma-robust`` for one (object, direction): drawn from the gap's
+    ranges (also in nominal mode: the ranking expects a gap) on a stream independent of
+    the evaluation's (``trial_worlds``, ``trial_placements``)."""
+    rng = np.random.default_rng(hash_seed("rank-world", config.seed, object_id, direction_index))
+    scales = rank_scales(config, object_id)
+    out = []
+    for k in range(config.rank_worlds):
+        physics = draw_physics(config.reality.physics, rng)
+        (placement,) = _placements(config, rng, 1)
+        out.append(RankWorld(physics, placement, scales[k]))
+    return out

@@ -1,0 +1,136 @@
+"""The reality gap: the world that executes differs from the world that plans and ranks.
+
+    gap = RealityGap()                                   # mode "gap" (RealityGap.nominal(): none)
+    draw = draw_physics(gap.physics, rng)                # one trial's world, PhysicsDraw
+    real = perturbed_scene(scene, draw)                  # a Scene with a perturbed MjModel copy
+
+A draw scales the sliding, torsional and rolling friction of the object and table geoms by
+``friction_object`` and of the hand geoms by ``friction_hand`` (MuJoCo takes the larger
+coefficient of a contact pair: object–table is the scaled 0.5, hand–object the hand's),
+the object's mass and inertia by ``mass``, and shifts its centre of mass by ``com_shift``
+(x, y of the object frame, i.e. in the table plane for the upright object). The scene's
+``MjModel`` is copied, never changed in place; ``mj_setConst`` refreshes the constants.
+Ranges and where they come from: ``docs/eval.md`` ("Reality gap"). The perceived mesh
+(sampling, planning and ranking on a degraded copy) is ``dexnoma.objects.perceive``.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass, field, replace
+
+import mujoco
+import numpy as np
+
+from dexnoma.errors import ConfigError
+from dexnoma.objects.perceive import PerceptionConfig
+from dexnoma.sim.scene import ROLE_HAND, ROLE_OBJECT, ROLE_TABLE, Scene
+
+REALITY_MODES = ("gap", "nominal")
+
+
+@dataclass(frozen=True)
+class PhysicsGap:
+    """Ranges of one trial's physics draw (factors uniform in ``[lo, hi]``; ``com_xy`` m:
+    uniform in ``±com_xy`` on x and y)."""
+
+    friction_object: tuple[float, float] = (0.6, 1.4)
+    friction_hand: tuple[float, float] = (0.6, 1.4)
+    mass: tuple[float, float] = (0.5, 2.0)
+    com_xy: float = 0.015
+
+    def validate(self) -> None:
+        for name in ("friction_object", "friction_hand", "mass"):
+            lo, hi = getattr(self, name)
+            if not 0.0 < lo <= hi <= 10.0:
+                raise ConfigError(f"reality gap {name} range must satisfy 0 < lo <= hi <= 10")
+        if not 0.0 <= self.com_xy <= 0.05:
+            raise ConfigError(f"reality gap com_xy must be in [0, 0.05] m, got {self.com_xy}")
+
+
+@dataclass(frozen=True)
+class RealityGap:
+    """``mode="gap"``: every trial executes in a world drawn from ``physics`` on the true
+    mesh, while sampling, planning and ranking see ``perception``'s degraded mesh;
+    ``mode="nominal"``: no gap (the placement noise of the protocol applies in both)."""
+
+    mode: str = "gap"
+    physics: PhysicsGap = field(default_factory=PhysicsGap)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+
+    @property
+    def enabled(self) -> bool:
+        return self.mode == "gap"
+
+    @staticmethod
+    def from_mode(mode: str) -> RealityGap:
+        if mode not in REALITY_MODES:
+            raise ConfigError(f"--reality {mode!r}: use gap or nominal")
+        return RealityGap(mode=mode)
+
+    def validate(self) -> None:
+        if self.mode not in REALITY_MODES:
+            raise ConfigError(f"--reality {self.mode!r}: use gap or nominal")
+        self.physics.validate()
+        self.perception.validate()
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class PhysicsDraw:
+    """One world: friction factors (object/table, hand), mass factor, CoM shift (m, x y)."""
+
+    friction_object: float = 1.0
+    friction_hand: float = 1.0
+    mass: float = 1.0
+    com_shift: tuple[float, float] = (0.0, 0.0)
+
+    def to_dict(self) -> dict:
+        return {
+            "friction_object": round(self.friction_object, 4),
+            "friction_hand": round(self.friction_hand, 4),
+            "mass": round(self.mass, 4),
+            "com_shift": [round(float(v), 5) for v in self.com_shift],
+        }
+
+
+def draw_physics(gap: PhysicsGap, rng: np.random.Generator) -> PhysicsDraw:
+    """One world of ``gap`` from ``rng`` (five uniforms, always in this order)."""
+    u = rng.uniform(0.0, 1.0, size=5)
+
+    def lerp(r, x):
+        return float(r[0] + (r[1] - r[0]) * x)
+
+    return PhysicsDraw(
+        friction_object=lerp(gap.friction_object, u[0]),
+        friction_hand=lerp(gap.friction_hand, u[1]),
+        mass=lerp(gap.mass, u[2]),
+        com_shift=(float(gap.com_xy * (2 * u[3] - 1)), float(gap.com_xy * (2 * u[4] - 1))),
+    )
+
+
+def perturbed_model(scene: Scene, draw: PhysicsDraw) -> mujoco.MjModel:
+    """A copy of ``scene.model`` with ``draw`` applied (module docstring)."""
+    model = copy.copy(scene.model)
+    role = scene.geom_role
+    surface = (role == ROLE_OBJECT) | (role == ROLE_TABLE)
+    model.geom_friction[surface] *= draw.friction_object
+    model.geom_friction[role == ROLE_HAND] *= draw.friction_hand
+    b = scene.object_body
+    model.body_mass[b] *= draw.mass
+    model.body_inertia[b] *= draw.mass
+    model.body_ipos[b, :2] += np.asarray(draw.com_shift, dtype=np.float64)
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    return model
+
+
+def perturbed_scene(scene: Scene, draw: PhysicsDraw) -> Scene:
+    """``scene`` with its model replaced by :func:`perturbed_model` (indices unchanged)."""
+    model = perturbed_model(scene, draw)
+    com = np.asarray(scene.object_com, dtype=np.float64).copy()
+    com[:2] += np.asarray(draw.com_shift)
+    return replace(
+        scene, model=model, object_mass=float(model.body_mass[scene.object_body]), object_com=com
+    )
