@@ -1,82 +1,43 @@
 """What ``dexnoma view`` can open: one loader per input kind, each giving a ``ViewData``.
 
-Kinds, tried in registration order: ``mesh`` (a mesh file, shown in the object frame),
+Kinds: ``mesh`` (a mesh file, shown in the object frame),
 ``poses`` (a pose file from ``synthesize`` / ``sample`` / ``validate``, with the object it
 names), ``shard`` (one dataset shard ``.npz``: its unit's object and poses, in the
 direction-canonical frame), ``dataset`` (a dataset folder or its ``data.zarr``: one unit),
 ``push_result`` (a ``dexnoma push`` output folder: candidates, the executed pose, the
 palm path, in the world frame).
 
-A new kind is one decorated function::
-
-    @input_kind("push_result", detect=lambda p: (p / "plan.json").is_file())
-    def load_push_result(path: Path, options: ViewOptions) -> ViewData: ...
+The kinds accept disjoint paths. A new kind is one function decorated with
+:func:`dexnoma.viz.viewer_kinds.input_kind`, in a module imported here.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import zipfile
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from dexnoma.errors import DexnomaError, MeshError
-from dexnoma.viz.viewer_scene import ViewData
-
-HINT = (
-    "pass a mesh, a pose file (.npz), a dataset shard (.npz), a dataset folder or a "
-    "dexnoma push output folder"
+from dexnoma.errors import MeshError
+from dexnoma.viz import viewer_push  # noqa: F401  (registers the push_result kind)
+from dexnoma.viz.viewer_kinds import (
+    HINT,
+    KINDS,
+    ViewerInputError,
+    ViewOptions,
+    input_kind,
+    load_view_object,
+    mesh_path_for,
+    npz_keys,
+    per_pose_arrays,
+    pose_mode,
 )
-
-
-class ViewerInputError(DexnomaError):
-    """A path the viewer cannot show (missing, of no known kind, or inconsistent)."""
-
-
-@dataclass(frozen=True)
-class ViewOptions:
-    """``object_path``: a mesh that replaces the one an input names; ``unit``: which
-    dataset unit (row index or unit id; default the first with poses)."""
-
-    object_path: str | None = None
-    unit: str | None = None
-
-
-Loader = Callable[[Path, ViewOptions], ViewData]
-
-
-@dataclass(frozen=True)
-class InputKind:
-    name: str
-    detect: Callable[[Path], bool]
-    load: Loader
-
-
-KINDS: dict[str, InputKind] = {}
-
-
-def input_kind(name: str, detect: Callable[[Path], bool]) -> Callable[[Loader], Loader]:
-    """Register ``load(path, options) -> ViewData`` for paths where ``detect(path)``."""
-
-    def register(load: Loader) -> Loader:
-        KINDS[name] = InputKind(name, detect, load)
-        return load
-
-    return register
-
-
-def _register_all() -> None:
-    """Kinds that live in their own modules register when imported."""
-    from dexnoma.viz import viewer_push  # noqa: F401  (the push_result kind)
+from dexnoma.viz.viewer_scene import ViewData
 
 
 def detect_kind(path: str | Path) -> str:
     """The name of the first kind whose ``detect`` accepts ``path``."""
-    _register_all()
     p = Path(path)
     if not p.exists():
         raise ViewerInputError(f"{p} does not exist; {HINT}")
@@ -98,51 +59,6 @@ def load_view(
     return KINDS[kind].load(p, options)
 
 
-# ------------------------------------------------------------------------ helpers
-
-
-def _npz_keys(path: Path) -> set[str]:
-    if not path.is_file() or path.suffix.lower() != ".npz":
-        return set()
-    try:
-        with zipfile.ZipFile(path) as z:
-            return {n[:-4] if n.endswith(".npy") else n for n in z.namelist()}
-    except (zipfile.BadZipFile, OSError):
-        return set()
-
-
-def _load_object(path: str, scale: float = 1.0, pose: str | int = "auto"):
-    from dexnoma.objects.load import load_object
-
-    return load_object(path, scale=scale, pose=pose)[0]
-
-
-def _mesh_path(named: str | None, options: ViewOptions, fallbacks=(), what: str = "") -> str:
-    """The object mesh to show: ``--object``, the named file, or a fallback beside it."""
-    if options.object_path is not None:
-        return options.object_path
-    if named is None:
-        raise MeshError(f"{what} names no object mesh; pass --object MESH")
-    if Path(named).is_file():
-        return named
-    for alt in fallbacks:
-        if Path(alt).is_file():
-            return str(alt)
-    raise MeshError(f"the object mesh {named} named by {what} does not exist; pass --object MESH")
-
-
-def _pose_mode(value) -> str | int:
-    return int(value) if str(value).lstrip("-").isdigit() else str(value)
-
-
-def _per_pose(arrays: dict[str, np.ndarray], n: int, skip=()) -> dict[str, np.ndarray]:
-    return {
-        k: np.asarray(v)
-        for k, v in arrays.items()
-        if k not in skip and np.ndim(v) >= 1 and len(v) == n
-    }
-
-
 # ------------------------------------------------------------------------ the kinds
 
 
@@ -157,7 +73,7 @@ def load_mesh_view(path: Path, options: ViewOptions) -> ViewData:
     """A mesh file, normalised to the object frame as the pipeline sees it."""
     if options.object_path is not None:
         raise ViewerInputError("--object applies to pose files and datasets, not to a mesh")
-    mesh = _load_object(str(path))
+    mesh = load_view_object(str(path))
     return ViewData(
         kind="mesh",
         source=path,
@@ -172,7 +88,7 @@ def load_mesh_view(path: Path, options: ViewOptions) -> ViewData:
     )
 
 
-@input_kind("poses", lambda p: {"poses", "meta"} <= _npz_keys(p))
+@input_kind("poses", lambda p: {"poses", "meta"} <= npz_keys(p))
 def load_pose_view(path: Path, options: ViewOptions) -> ViewData:
     """A pose file and the object it references (or ``--object``), normalised the way
     the writer normalised it (its config's scale and resting pose)."""
@@ -180,7 +96,7 @@ def load_pose_view(path: Path, options: ViewOptions) -> ViewData:
 
     pf = load_poses(path)
     ref = pf.object or {}
-    mesh_path = _mesh_path(
+    mesh_path = mesh_path_for(
         ref.get("path"),
         options,
         (path.parent / Path(ref.get("path", "")).name,),
@@ -188,7 +104,7 @@ def load_pose_view(path: Path, options: ViewOptions) -> ViewData:
     )
     cfg = pf.config or {}
     scale = float(cfg.get("mesh_scale", cfg.get("scale", 1.0)) or 1.0)
-    mesh = _load_object(mesh_path, scale, _pose_mode(cfg.get("object_pose", "auto")))
+    mesh = load_view_object(mesh_path, scale, pose_mode(cfg.get("object_pose", "auto")))
     info = {
         "poses": path.name,
         "object": Path(mesh_path).name,
@@ -218,7 +134,7 @@ def load_pose_view(path: Path, options: ViewOptions) -> ViewData:
         direction=direction,
         task=pf.task,
         frame=pf.frame,
-        labels=_per_pose(pf.labels, len(pf), skip=("contact_idx", "pose_canonical")),
+        labels=per_pose_arrays(pf.labels, len(pf), skip=("contact_idx", "pose_canonical")),
         contact_idx=None if contact is None else np.asarray(contact),
         info=info,
     )
@@ -232,10 +148,10 @@ def _unit_view(
 
     named = unit.get("path")
     name = Path(named).name if named else ""
-    mesh_path = _mesh_path(
+    mesh_path = mesh_path_for(
         named, options, [d / name for d in fallback_dirs], f"unit {unit.get('unit_id', '')}"
     )
-    mesh = _load_object(mesh_path, float(unit.get("scale", 1.0)))
+    mesh = load_view_object(mesh_path, float(unit.get("scale", 1.0)))
     angle = float(unit.get("direction_angle", 0.0))
     mesh.apply_transform(rotate_about_z(-angle))
     info = {
@@ -260,7 +176,7 @@ def _unit_view(
 
 
 def _is_shard(p: Path) -> bool:
-    keys = _npz_keys(p)
+    keys = npz_keys(p)
     return "meta" in keys and any(k.startswith("a_") for k in keys)
 
 
@@ -277,7 +193,7 @@ def load_shard_view(path: Path, options: ViewOptions) -> ViewData:
         )
     unit = dict(shard.meta.get("unit", {}), unit_id=shard.meta.get("unit_id", path.stem))
     poses = shard.arrays.get("pose", np.zeros((0, 0)))
-    labels = _per_pose(shard.arrays, len(poses), skip=("pose", "bps"))
+    labels = per_pose_arrays(shard.arrays, len(poses), skip=("pose", "bps"))
     info = {"shard": path.name, "poses in unit": len(poses)}
     if shard.error:
         info["error"] = shard.error
@@ -352,7 +268,7 @@ def load_dataset_view(path: Path, options: ViewOptions) -> ViewData:
         options,
         unit,
         poses,
-        _per_pose(columns, hi - lo),
+        per_pose_arrays(columns, hi - lo),
         info,
         [store.parent / "objects"],
     )

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from dexnoma.viz.viewer_inputs import (
+from dexnoma.viz.viewer_kinds import (
     ViewerInputError,
     ViewOptions,
-    _load_object,
-    _mesh_path,
     input_kind,
+    load_view_object,
+    mesh_path_for,
 )
 from dexnoma.viz.viewer_scene import ViewData
 
@@ -100,10 +100,10 @@ def load_push_view(path: Path, options: ViewOptions) -> ViewData:
     run = folder / "config.json"
     run_cfg = json.loads(run.read_text()) if run.is_file() else {}
     name = Path(ref.get("path", "")).name
-    mesh_path = _mesh_path(
+    mesh_path = mesh_path_for(
         ref.get("path"), options, (folder / name, folder.parent / name), f"push result {folder}"
     )
-    obj_mesh = _load_object(mesh_path, float(run_cfg.get("scale", 1.0) or 1.0))
+    obj_mesh = load_view_object(mesh_path, float(run_cfg.get("scale", 1.0) or 1.0))
     placement = ObjectPlacement(**cfg.get("placement", {}))
     T_wo = placement.T_world_obj()
     if "direction_world" in cfg:
