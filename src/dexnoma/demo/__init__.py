@@ -25,6 +25,7 @@ target, turned by at most 45 degrees.
 """
 
 from dexnoma.demo.page import render_page, write_page
-from dexnoma.demo.run import DemoConfig, DemoResult, Stage, run_demo
+from dexnoma.demo.records import DemoConfig, DemoResult, Stage
+from dexnoma.demo.run import run_demo
 
 __all__ = ["DemoConfig", "DemoResult", "Stage", "render_page", "run_demo", "write_page"]

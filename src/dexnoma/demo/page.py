@@ -5,10 +5,8 @@ from __future__ import annotations
 import html
 import platform
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from dexnoma.demo.run import DemoResult, Stage
+from dexnoma.demo.records import DemoResult, Stage
 
 
 def machine() -> dict:
