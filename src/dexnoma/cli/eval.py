@@ -2,8 +2,10 @@
 
 The paper's protocol (§IV, Table VI) on a folder of meshes or ``procedural:N[:SEED]``: K
 directions × T noisy trials of a 20 cm push per object and method; resumable (re-run the
-same command to continue). Writes the Table-VI-style table (``table.csv``), ``results.csv``,
-``results.jsonl``, bar charts, ``report.md`` and ``report.html`` into REPORT
+same command to continue). Runs under the reality gap by default (``--reality nominal``:
+the world that plans judges). Writes the Table-VI-style table (``table.csv``),
+``results.csv``, ``rates.csv``, ``paired.csv``, ``results.jsonl``, bar charts, ``report.md``
+and ``report.html`` into REPORT
 (``docs/eval.md``, "Protocol").
 """
 
@@ -23,12 +25,33 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--methods",
         default="dexnoma,nn,noranking,fixed,grasp",
-        help="comma-separated: dexnoma, nn, noranking, fixed, grasp (default: all)",
+        help="comma-separated: dexnoma, dexnoma-eq3, dexnoma-robust, nn, noranking, fixed, "
+        "grasp (default: dexnoma,nn,noranking,fixed,grasp)",
+    )
+    p.add_argument(
+        "--reality",
+        default="gap",
+        choices=("gap", "nominal"),
+        help="gap (default): trials execute in perturbed physics on the true mesh while "
+        "planning and ranking see a perceived mesh; nominal: the world that plans judges",
+    )
+    p.add_argument(
+        "--rank",
+        default="eq3+fail",
+        choices=("eq3", "eq3+fail"),
+        help="score of dexnoma and dexnoma-robust: eq3 (the paper's) or eq3+fail (default)",
+    )
+    p.add_argument(
+        "--rank-worlds", type=int, default=4, help="sampled worlds of dexnoma-robust (4)"
     )
     p.add_argument("--trials", type=int, default=5, help="noisy trials per direction (5)")
     p.add_argument("--directions", type=int, default=3, help="directions per object (3)")
     p.add_argument("--n", type=int, default=200, help="candidate poses per cell (200)")
-    p.add_argument("--data", default=None, help="dataset for the nn baseline (nn needs it)")
+    p.add_argument(
+        "--data",
+        default=None,
+        help="dataset (or exported index .npz) for nn (default: the index shipped with the model)",
+    )
     p.add_argument("--model", default=None, help="run folder or model file (default: shipped)")
     p.add_argument("--steps", type=int, default=10, help="DDIM steps (10)")
     p.add_argument("--noise-xy", type=float, default=0.01, help="placement noise ± m (0.01)")
@@ -54,6 +77,7 @@ def run(args) -> int:
     from dexnoma.errors import ConfigError
     from dexnoma.eval.protocol import NoiseConfig, ProtocolConfig, run_protocol
     from dexnoma.eval.report import write_report
+    from dexnoma.sim.reality import RealityGap
 
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     try:
@@ -76,6 +100,9 @@ def run(args) -> int:
         workers=args.workers,
         frames=not args.no_frames,
         metrics=not args.no_metrics,
+        reality=RealityGap.from_mode(args.reality),
+        rank=args.rank,
+        rank_worlds=args.rank_worlds,
     )
     result = run_protocol(
         args.objects,
@@ -88,11 +115,23 @@ def run(args) -> int:
     if args.json:
         print_json(summary)
         return 0
-    lines = [f"{summary['num_cells']} cells ({summary['new_cells']} new) in {args.out}"]
+    lines = [
+        f"{summary['num_cells']} cells ({summary['new_cells']} new) in {args.out}, "
+        f"reality {summary['reality']}"
+    ]
     for m, rate in summary["success_rate"].items():
         kinds = ", ".join(f"{k} {_pct(v)}" for k, v in summary["success_rate_by_kind"][m].items())
+        lo, hi = summary["success_rate_ci95"].get(m, (None, None))
         lines.append(
-            f"  {m}: {_pct(rate)} ({kinds}); infeasible cells {summary['infeasible_cells'][m]}"
+            f"  {m}: {_pct(rate)} [{_pct(lo)}, {_pct(hi)}] ({kinds}); "
+            f"infeasible cells {summary['infeasible_cells'][m]}"
+        )
+    for d in summary["paired_differences"]:
+        lo, hi = d["lo"], d["hi"]
+        ci = "" if lo is None else f" [{100 * lo:+.0f}, {100 * hi:+.0f}]"
+        lines.append(
+            f"  {d['a']} - {d['b']}: {100 * d['difference']:+.0f} points{ci}, "
+            f"McNemar p {d['mcnemar_p']:.3g} ({d['trials']} paired trials)"
         )
     lines.append(f"report: {paths['html']}")
     sys.stdout.write("\n".join(lines) + "\n")

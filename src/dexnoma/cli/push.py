@@ -8,6 +8,11 @@ Outputs in DIR: ``config.json``, ``summary.json``, ``candidates.npz`` (a pose fi
 per-candidate labels ``feasible``, ``reason``, ``score``), ``plan.json`` (the executed
 joint trajectory, ``docs/deploy.md``; ``plan_NN.json`` per push when multi-step),
 ``chosen.png`` and, with ``--video``, ``execution.mp4``.
+
+``--reality gap`` (single pushes): sampling, planning and ranking see a perceived copy of
+the mesh (``objects/perceive.py``) and the push executes on the true mesh, displaced by a
+placement error (±1 cm, ±5°) and in perturbed physics (``sim/reality.py``), all drawn from
+``--seed``; ``config.json`` records the draw. ``nominal`` (default): no gap.
 """
 
 from __future__ import annotations
@@ -45,6 +50,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--yaw", type=float, default=0.0, help="object yaw on the table (degrees)")
     p.add_argument("--scale", type=float, default=1.0, help="multiply the mesh (0.001: mm)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--reality",
+        default="nominal",
+        choices=("nominal", "gap"),
+        help="gap: plan on a perceived mesh, execute on the true one in perturbed physics",
+    )
     p.add_argument("--workers", type=int, default=None, help="rollout threads (default: all)")
     p.add_argument("--goal", default=None, help="multi-step: goal position X,Y (m)")
     p.add_argument(
@@ -84,6 +95,7 @@ def run(args) -> int:
     from dexnoma.planning.push import PushJob, PushJobConfig
     from dexnoma.planning.world import ObjectPlacement
     from dexnoma.push_result import PoseSource, push_video, write_json, write_push_result
+    from dexnoma.sim.reality import RealityGap
     from dexnoma.types import push_direction
 
     method = get_method(args.method)
@@ -99,11 +111,20 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
+    gap = RealityGap.from_mode(args.reality)
+    if gap.enabled and args.goal is not None:
+        raise ConfigError("--reality gap is for a single push; run --goal with --reality nominal")
     mesh, T_obj_input = load_object(args.mesh, scale=args.scale)
     parts = list(convex_decomposition(mesh).parts)
-    ctx = MethodContext(mesh, model_path=args.model, steps=args.steps, data_path=args.data)
+    seen, seen_parts = mesh, parts
+    if gap.enabled:
+        from dexnoma.objects.perceive import perceived_mesh
+
+        seen = perceived_mesh(mesh, gap.perception, seed=args.seed)
+        seen_parts = list(convex_decomposition(seen).parts)
+    ctx = MethodContext(seen, model_path=args.model, steps=args.steps, data_path=args.data)
     source = PoseSource(str(args.mesh), args.scale, "allegro", tuple(ctx.hand().joint_names))
-    job = PushJob(mesh, parts, config, placement)
+    job = PushJob(seen, seen_parts, config, placement)
     doc = {
         "version": __version__,
         "mesh": str(args.mesh),
@@ -117,6 +138,7 @@ def run(args) -> int:
         "direction": u.tolist(),
         "T_obj_input": np.asarray(T_obj_input).tolist(),
         "job": config.to_dict(),
+        "reality": gap.to_dict(),
     }
     if args.goal is not None:
         goal = np.array(_xy(args.goal, "--goal"))
@@ -127,12 +149,18 @@ def run(args) -> int:
         return _multistep(
             args, job, method, ctx, source, placement, goal, obstacles, ms_config, out, t_all
         )
+    actual, world = placement, job
+    if gap.enabled:
+        actual, world = _gap_world(gap, mesh, parts, config, placement, args.seed)
+        doc["reality_draw"] = {"placement": actual.to_dict(), "physics": world.draw.to_dict()}
     write_json(out / "config.json", doc)
     t0 = time.perf_counter()
     candidates = method.candidates(ctx, placement.direction_to_object(u), args.n, args.seed)
     t_sample = time.perf_counter() - t0
-    video = push_video(job, placement, u, enabled=args.video)
-    outcome = job.run(candidates, u, placement, recorder=video)
+    video = push_video(world, placement, u, enabled=args.video)
+    outcome = job.run(
+        candidates, u, placement, actual=actual, recorder=video, execute_scene=world.scene
+    )
     outcome.timings["sample"] = t_sample
     write_push_result(out, job, outcome, candidates, placement, u, source, video=video)
     summary = outcome.summary()
@@ -142,6 +170,30 @@ def run(args) -> int:
     write_json(out / "summary.json", summary)
     _report(args, summary)
     return 0
+
+
+def _gap_world(gap, mesh, parts, config, placement, seed: int):
+    """The true placement (nominal + the protocol's placement error) and the executing
+    world (true mesh, one physics draw), both from ``seed``."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from dexnoma.eval.config import NoiseConfig
+    from dexnoma.planning.robot import build_arm_scene
+    from dexnoma.planning.world import ObjectPlacement
+    from dexnoma.sim.reality import draw_physics, perturbed_scene
+
+    rng = np.random.default_rng([seed, 13])
+    draw = draw_physics(gap.physics, rng)
+    noise, (nx, ny, nyaw) = NoiseConfig(), rng.uniform(-1.0, 1.0, 3)
+    actual = ObjectPlacement(
+        placement.x + noise.xy * nx,
+        placement.y + noise.xy * ny,
+        placement.yaw + float(np.radians(noise.yaw_deg * nyaw)),
+    )
+    scene = perturbed_scene(build_arm_scene(mesh, parts, config.arm, config.scene), draw)
+    return actual, SimpleNamespace(scene=scene, draw=draw)
 
 
 def _multistep(

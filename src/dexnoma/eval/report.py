@@ -16,7 +16,10 @@ Writes into REPORT:
 - ``summary.json``: the machine-readable summary (what ``--json`` prints).
 
 A rate is successes / trials over the cells it covers; an infeasible cell counts as T
-failed trials. Error bars are the binomial standard error ``sqrt(p (1 - p) / trials)``.
+failed trials. Every rate carries its 95 % interval (``dexnoma.eval.stats``): Wilson per
+method and kind or direction, a bootstrap over objects for the aggregate ("all"); the
+bars show these intervals. ``rates.csv`` lists every rate with its interval and
+``paired.csv`` the paired differences (``tables.paired_rows``).
 """
 
 from __future__ import annotations
@@ -26,133 +29,16 @@ import json
 import math
 from pathlib import Path
 
-from dexnoma.objects.category import CATEGORIES
-
-
-def cell_text(record: dict | None) -> str:
-    """``"s/T"``, ``"-"`` (infeasible) or ``"err"`` (the method failed to run)."""
-    if record is None:
-        return ""
-    if record.get("error"):
-        return "err"
-    if not record["feasible"]:
-        return "-"
-    return f"{record['successes']}/{record['num_trials']}"
-
-
-def _by_key(records: list[dict]) -> dict[tuple[str, int, str], dict]:
-    return {(r["object_id"], int(r["direction_index"]), r["method"]): r for r in records}
-
-
-def table_rows(result) -> list[dict]:
-    """Table VI: per object and direction, ``{method: cell_text}``."""
-    cells = _by_key(result.records)
-    rows = []
-    for obj in result.objects:
-        if obj.get("error"):
-            continue
-        oid = obj["object_id"]
-        for d in range(result.config.directions):
-            per = {m: cells.get((oid, d, m)) for m in result.methods}
-            if not any(per.values()):
-                continue
-            deg = next(r["direction_deg"] for r in per.values() if r is not None)
-            rows.append(
-                {
-                    "object_id": oid,
-                    "category": obj.get("category") or "",
-                    "direction_index": d,
-                    "direction_deg": deg,
-                    "cells": {m: cell_text(r) for m, r in per.items()},
-                }
-            )
-    return rows
-
-
-def _rate(successes: int, trials: int) -> dict:
-    p = successes / trials if trials else math.nan
-    err = math.sqrt(p * (1 - p) / trials) if trials else math.nan
-    return {"successes": successes, "trials": trials, "rate": p, "stderr": err}
-
-
-def aggregates(result, by: str = "category") -> dict[str, dict[str, dict]]:
-    """``{method: {group: {successes, trials, rate, stderr, cells, infeasible}}}`` with
-    groups the object kinds (``by="category"``, plus ``"all"``) or the directions."""
-    out: dict[str, dict[str, dict]] = {}
-    for m in result.methods:
-        groups: dict[str, list[dict]] = {}
-        for r in result.records:
-            if r["method"] != m:
-                continue
-            key = (r.get("category") or "?") if by == "category" else _dir_label(r)
-            groups.setdefault(key, []).append(r)
-            if by == "category":
-                groups.setdefault("all", []).append(r)
-        order = _group_order(groups, by)
-        out[m] = {}
-        for g in order:
-            rs = groups[g]
-            agg = _rate(sum(r["successes"] for r in rs), sum(r["num_trials"] for r in rs))
-            agg["cells"] = len(rs)
-            agg["infeasible"] = sum(1 for r in rs if not r["feasible"])
-            out[m][g] = agg
-    return out
-
-
-def _dir_label(r: dict) -> str:
-    return f"d{r['direction_index']} ({r['direction_deg']:g}°)"
-
-
-def _group_order(groups: dict, by: str) -> list[str]:
-    if by != "category":
-        return sorted(groups)
-    known = [c for c in CATEGORIES if c in groups]
-    other = sorted(g for g in groups if g not in CATEGORIES and g != "all")
-    return known + other + (["all"] if "all" in groups else [])
-
-
-def method_metrics(result) -> dict[str, dict]:
-    """Per method: feasible-cell fraction, candidates feasible, survey metrics of the
-    chosen poses (means over feasible cells) and the sampling latency."""
-    out = {}
-    for m in result.methods:
-        rs = [r for r in result.records if r["method"] == m]
-        feas = [r for r in rs if r["feasible"]]
-        mets = [r["metrics"] for r in feas if r.get("metrics")]
-
-        def mean(values):
-            values = [v for v in values if v is not None and math.isfinite(v)]
-            return sum(values) / len(values) if values else math.nan
-
-        out[m] = {
-            "cells": len(rs),
-            "feasible_cells": len(feas),
-            "candidate_feasible_fraction": mean(
-                [r["num_feasible"] / r["num_candidates"] for r in rs if r["num_candidates"]]
-            ),
-            "penetration_depth_mm": mean([1e3 * x["penetration_depth"] for x in mets]),
-            "num_contacts": mean([x["num_contacts"] for x in mets]),
-            "contact_ratio": mean([x["contact_ratio"] for x in mets]),
-            "q1": mean([x.get("q1") for x in mets]),
-            "candidates_cluster_entropy": mean([x.get("candidates_cluster_entropy") for x in mets]),
-            "sampling_seconds": mean([r.get("sampling_seconds") for r in rs]),
-            "cell_seconds": mean([r["seconds"]["total"] for r in rs if "seconds" in r]),
-        }
-    return out
-
-
-def failure_reasons(result) -> dict[str, dict[str, int]]:
-    """Per method: how the trials ended (``ok``, ``toppled``, ..., ``infeasible``)."""
-    out: dict[str, dict[str, int]] = {}
-    for r in result.records:
-        counts = out.setdefault(r["method"], {})
-        if r.get("error"):
-            counts["error"] = counts.get("error", 0) + r["num_trials"]
-            continue
-        for t in r["trials"]:
-            counts[t["reason"]] = counts.get(t["reason"], 0) + 1
-    return out
-
+from dexnoma.eval.report_html import html_report
+from dexnoma.eval.tables import (  # noqa: F401  (the report's public names)
+    aggregates,
+    calibration,
+    cell_text,
+    intro_lines,
+    paired_rows,
+    sections,
+    table_rows,
+)
 
 # ------------------------------------------------------------------ files
 
@@ -195,111 +81,49 @@ def write_csv(result, out: Path) -> tuple[Path, Path]:
 
 
 def write_plots(result, out: Path) -> list[Path]:
-    from dexnoma.viz.plots import plot_success_bars
+    """Grouped bars with 95 % interval whiskers (Wilson; over objects for "all")."""
+    from dexnoma.eval.figures import interval_bars
 
     paths = []
     for by, name, title in (
-        ("category", "success_by_kind.png", "success rate per object kind"),
-        ("direction", "success_by_direction.png", "success rate per push direction"),
+        ("category", "success_by_kind.png", "success rate per object kind (95 % intervals)"),
+        ("direction", "success_by_direction.png", "success rate per push direction (95 %)"),
     ):
         agg = aggregates(result, by)
         if not any(agg.values()):
             continue
-        table = {m: {g: a["rate"] for g, a in groups.items()} for m, groups in agg.items()}
-        errors = {m: {g: a["stderr"] for g, a in groups.items()} for m, groups in agg.items()}
-        paths.append(plot_success_bars(table, out / name, errors=errors, title=title))
+        table = {
+            m: {g: (a["rate"], *(a.get("ci95_objects") or a["ci95"])) for g, a in groups.items()}
+            for m, groups in agg.items()
+        }
+        paths.append(interval_bars(table, out / name, title=title))
     return paths
 
 
-def fmt_number(x, digits: int = 3) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "n/a"
-    return f"{x:.{digits}g}" if isinstance(x, float) else str(x)
+def write_rates_csv(result, out: Path) -> tuple[Path, Path]:
+    """``rates.csv`` (method, group, rate, interval, counts) and ``paired.csv``."""
+    from dexnoma.atomic import atomic_path
 
-
-def _rate_text(a: dict | None) -> str:
-    if a is None or not a["trials"]:
-        return ""
-    return f"{100 * a['rate']:.0f}% ({a['successes']}/{a['trials']})"
-
-
-def _infeasible_text(a: dict | None) -> str:
-    return "" if a is None else f"{a['infeasible']}/{a['cells']}"
-
-
-def sections(result) -> list[tuple[str, list[str], list[list[str]]]]:
-    """The report's tables as ``(title, header, rows)``, shared by Markdown and HTML."""
-    methods = result.methods
-    rows = table_rows(result)
-    t6 = [
-        [r["object_id"], r["category"], f"{r['direction_deg']:g}"]
-        + [r["cells"][m] for m in methods]
-        for r in rows
-    ]
-    kinds = aggregates(result, "category")
-    groups = list(dict.fromkeys(g for m in methods for g in kinds.get(m, {})))
-    by_kind = [[m] + [_rate_text(kinds[m].get(g)) for g in groups] for m in methods]
-    dirs = aggregates(result, "direction")
-    dgroups = list(dict.fromkeys(g for m in methods for g in dirs.get(m, {})))
-    by_dir = [[m] + [_rate_text(dirs[m].get(g)) for g in dgroups] for m in methods]
-    infeas = [[m] + [_infeasible_text(kinds[m].get(g)) for g in groups] for m in methods]
-    mm = method_metrics(result)
-    metric_cols = [
-        ("feasible cells", lambda x: f"{x['feasible_cells']}/{x['cells']}"),
-        ("feasible candidates", lambda x: fmt_number(x["candidate_feasible_fraction"])),
-        ("penetration (mm)", lambda x: fmt_number(x["penetration_depth_mm"])),
-        ("contacts", lambda x: fmt_number(x["num_contacts"])),
-        ("contact ratio", lambda x: fmt_number(x["contact_ratio"])),
-        ("Q1", lambda x: fmt_number(x["q1"])),
-        ("cluster entropy (bits)", lambda x: fmt_number(x["candidates_cluster_entropy"])),
-        ("sampling (s)", lambda x: fmt_number(x["sampling_seconds"])),
-        ("cell (s)", lambda x: fmt_number(x["cell_seconds"])),
-    ]
-    metrics = [[m] + [f(mm[m]) for _, f in metric_cols] for m in methods]
-    reasons = failure_reasons(result)
-    names = sorted({k for v in reasons.values() for k in v}, key=lambda k: (k != "ok", k))
-    why = [[m] + [str(reasons.get(m, {}).get(k, 0)) for k in names] for m in methods]
-    return [
-        ("Success rate per object kind", ["method", *groups], by_kind),
-        ("Success rate per direction", ["method", *dgroups], by_dir),
-        (
-            f"Successful trials out of {result.config.trials} (Table VI style; '-': no "
-            "feasible plan)",
-            ["object", "kind", "direction (°)", *methods],
-            t6,
-        ),
-        ("Infeasible cells (no feasible plan) per kind", ["method", *groups], infeas),
-        (
-            "Survey metrics of the chosen poses (means over feasible cells)",
-            ["method", *(c for c, _ in metric_cols)],
-            metrics,
-        ),
-        ("How the trials ended", ["method", *names], why),
-    ]
-
-
-def intro_lines(result) -> list[str]:
-    c = result.config
-    n_obj = sum(1 for o in result.objects if not o.get("error"))
-    lines = [
-        f"{n_obj} objects × {c.directions} directions × {len(result.methods)} methods × "
-        f"{c.trials} trials; {c.push_distance * 100:g} cm pushes; {c.n} candidates per cell; "
-        f"placement noise ±{c.noise.xy * 100:g} cm (x, y), ±{c.noise.yaw_deg:g}° yaw around "
-        f"({c.nominal[0]:g}, {c.nominal[1]:g}) m, seed {c.seed}.",
-        "Plans are made and ranked once per (object, direction, method) on the nominal "
-        "placement and executed on each noisy one.",
-    ]
-    for m, why in result.skipped_methods.items():
-        lines.append(f"Method {m} skipped: it {why}.")
-    for o in result.objects:
-        if o.get("error"):
-            lines.append(f"Object {o['object_id']} skipped: {o['error']}")
-    errors = [r for r in result.records if r.get("error")]
-    for r in errors[:10]:
-        lines.append(
-            f"Error ({r['object_id']} d{r['direction_index']} {r['method']}): {r['error']}"
-        )
-    return lines
+    rates = out / "rates.csv"
+    with atomic_path(rates) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["method", "by", "group", "successes", "trials", "rate", "ci95_lo",
+                    "ci95_hi", "interval"])  # fmt: skip
+        for by in ("category", "direction"):
+            for m, groups in aggregates(result, by).items():
+                for g, a in groups.items():
+                    lo, hi = a.get("ci95_objects") or a["ci95"]
+                    kind = "bootstrap_objects" if "ci95_objects" in a else "wilson"
+                    w.writerow([m, by, g, a["successes"], a["trials"], _json_num(a["rate"]),
+                                _json_num(lo), _json_num(hi), kind])  # fmt: skip
+    paired = out / "paired.csv"
+    rows = [d.to_dict() for d in paired_rows(result)]
+    with atomic_path(paired) as tmp, open(tmp, "w", newline="") as f:
+        if rows:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    return rates, paired
 
 
 def markdown(result, plots: list[Path]) -> str:
@@ -323,12 +147,33 @@ def summary(result, out: Path) -> dict:
         "new_cells": result.new_cells,
         "methods": list(result.methods),
         "skipped_methods": dict(result.skipped_methods),
+        "reality": result.config.reality.mode,
+        "rank": result.config.rank,
+        "candidate_budget": result.config.n,
         "success_rate": {m: _json_num(g.get("all", {}).get("rate")) for m, g in kinds.items()},
+        "success_rate_ci95": {
+            m: [_json_num(v) for v in g["all"]["ci95_objects"]]
+            for m, g in kinds.items()
+            if "all" in g
+        },
+        "success_rate_ci95_wilson": {
+            m: [_json_num(v) for v in g["all"]["ci95"]] for m, g in kinds.items() if "all" in g
+        },
+        "trials": {m: g.get("all", {}).get("trials", 0) for m, g in kinds.items()},
         "success_rate_by_kind": {
             m: {k: _json_num(a["rate"]) for k, a in g.items() if k != "all"}
             for m, g in kinds.items()
         },
         "infeasible_cells": {m: g.get("all", {}).get("infeasible", 0) for m, g in kinds.items()},
+        "paired_differences": [d.to_dict() for d in paired_rows(result)],
+        "calibration": {
+            m: {
+                "cells": c["cells"],
+                "predicted": _json_num(c["predicted"]),
+                "realised": _json_num(c["rate"]),
+            }
+            for m, c in calibration(result).items()
+        },  # fmt: skip
         "seconds": round(result.seconds, 2),
     }
 
@@ -340,13 +185,13 @@ def _json_num(x):
 def write_report(result, out: str | Path) -> tuple[dict[str, Path], dict]:
     """Write every output of the module docstring; returns ``(paths, summary)``."""
     from dexnoma.atomic import atomic_write_text
-    from dexnoma.eval.report_html import html_report
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table, long = write_csv(result, out)
+    rates, paired = write_rates_csv(result, out)
     plots = write_plots(result, out)
-    paths = {"table_csv": table, "results_csv": long}
+    paths = {"table_csv": table, "results_csv": long, "rates_csv": rates, "paired_csv": paired}
     paths.update({p.stem: p for p in plots})
     paths["markdown"] = atomic_write_text(out / "report.md", markdown(result, plots))
     paths["html"] = atomic_write_text(out / "report.html", html_report(result, plots))

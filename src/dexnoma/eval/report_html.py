@@ -9,7 +9,7 @@ from __future__ import annotations
 import html
 from pathlib import Path
 
-from dexnoma.eval.report import fmt_number, intro_lines, sections
+from dexnoma.eval.tables import fmt_number, intro_lines, sections
 
 FRAMES_PER_GROUP = 6
 
