@@ -13,23 +13,39 @@ Success iff the object's centre of mass ends within ``success_distance`` (xy) of
 target (initial centre + distance · u_dir) and its orientation changed by at most
 ``max_rotation_deg``. A pose that starts more than ``max_initial_penetration`` inside the
 object or the table fails without being simulated.
+
+Stepped in C: each trial's wrist (mocap) path and finger targets are precomputed and the
+trials run through ``mujoco.rollout`` (``sim/rollouts.py``, multithreaded); the judgment
+reads the recorded states and the scene's contact sensors every ``check_every`` steps,
+exactly where the former per-step loop checked ``data`` (``docs/sim.md``).
+
+    results = push_trials(scene, poses, u_dir, PushConfig(), workers=2)
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
 import mujoco
 import numpy as np
 
 from dexnoma.errors import ConfigError
-from dexnoma.sim.scene import ROLE_HAND, ROLE_OBJECT, ROLE_TABLE, Scene
+from dexnoma.sim.rollouts import (
+    STATE_SPEC,
+    WRIST_AND_FINGERS,
+    Recording,
+    RolloutRunner,
+    get_state,
+)
+from dexnoma.sim.scene import Scene
 from dexnoma.sim.trial import (
     NumericalGuard,
     TrialResult,
     penetration_failure,
     quat_angle_deg,
+    recorded_trouble,
     tilt_deg,
 )
 
@@ -38,8 +54,8 @@ from dexnoma.sim.trial import (
 class PushConfig:
     """Push test parameters (SI; angles in degrees).
 
-    ``check_every``: steps between the numerical / contact checks (the contact metrics are
-    sampled at that rate; the checks cost Python time, the steps run in C).
+    ``check_every``: steps between the numerical / contact checks, read from the recorded
+    states and contact sensors (the contact metrics are sampled at that rate).
     """
 
     distance: float = 0.2
@@ -82,99 +98,186 @@ def _as_direction(u_dir) -> np.ndarray:
     return u / np.linalg.norm(u)
 
 
+def check_steps(total: int, every: int) -> np.ndarray:
+    """The steps (1-based) after which a trial is checked: every ``every`` and the last."""
+    return np.unique(np.minimum(np.arange(1, -(-total // every) + 1) * every, total))
+
+
+@dataclass
+class _Start:
+    """A trial after its reset: the result so far and what its judgment needs."""
+
+    res: TrialResult
+    own_seconds: float  # Python time spent on this trial (reset, checks, judgment)
+    c0: np.ndarray | None = None  # (3,) object centre at the start
+    q0: np.ndarray | None = None  # (4,) object orientation at the start
+    target: np.ndarray | None = None  # (3,) where the centre should end
+
+
+def _prepare(scene, data, pose, u, cfg: PushConfig, guard: NumericalGuard):
+    """Reset to ``pose`` and apply the early exits. Returns ``(start, state0, control)``;
+    ``state0``/``control`` are ``None`` when the trial ends here (NaN pose, trouble or
+    penetration at the start)."""
+    t0 = time.perf_counter()
+    res = TrialResult(success=False, reason="ok")
+    pose = np.asarray(pose, dtype=np.float64)
+    if not np.isfinite(pose).all():
+        res.reason, res.detail = "numerical_nan", "the pose has NaN/inf values"
+        return _Start(res, time.perf_counter() - t0), None, None
+    scene.reset(data, pose)
+    trouble = guard.check(data)
+    if trouble is not None:
+        res.reason, res.detail = trouble
+        return _Start(res, time.perf_counter() - t0), None, None
+    if penetration_failure(scene, data, cfg.max_initial_penetration, res):
+        return _Start(res, time.perf_counter() - t0), None, None
+    model = scene.model
+    c0 = scene.object_center(data)
+    start = _Start(res, 0.0, c0, scene.object_pose(data)[3:], c0 + cfg.distance * u)
+    n_settle, n_push, n_hold = cfg.num_steps(model.opt.timestep)
+    total = n_settle + n_push + n_hold
+    # the wrist target before each step: still, then along u, then still at the end
+    control = np.repeat(get_state(model, data, WRIST_AND_FINGERS)[None], total, axis=0)
+    col = model.nu + 3 * scene.mocap
+    travel = np.clip(np.arange(total) - n_settle + 1, 0, n_push) * (cfg.distance / n_push)
+    control[:, col : col + 3] = data.mocap_pos[scene.mocap] + travel[:, None] * u
+    start.own_seconds = time.perf_counter() - t0
+    return start, get_state(model, data, STATE_SPEC), control
+
+
+def _judge(scene, cfg: PushConfig, start: _Start, rec: Recording, guard: NumericalGuard):
+    """Fill ``start.res`` from the recorded roll-out: the checks every ``check_every`` steps
+    (numerical trouble, contact metrics), then the success criteria on the final state."""
+    t0 = time.perf_counter()
+    res = start.res
+    model = scene.model
+    if rec.error:
+        res.reason, res.detail = "sim_error", rec.error
+        return res
+    n_settle, n_push, n_hold = cfg.num_steps(model.opt.timestep)
+    ks = check_steps(n_settle + n_push + n_hold, cfg.check_every)
+    at = rec.state[ks - 1]  # (K, nstate) at the checks
+    qp, qv = slice(1, 1 + model.nq), slice(1 + model.nq, 1 + model.nq + model.nv)
+    warned_from = int(np.searchsorted(ks, rec.steps))  # first check at/after the warning
+    last, trouble = recorded_trouble(at[:, qp], at[:, qv], warned_from, rec.warnings, guard)
+    seen = slice(0, min(last + 1, len(ks)))  # the checks the trial got through
+    sens = rec.sensordata[ks[seen] - 1]
+    n_ho = sens[:, scene.sensor_hand_object]  # "found": hand–object contacts
+    during_push = (ks[seen] - 1 >= n_settle) & (ks[seen] - 1 < n_settle + n_push)
+    res.steps = int(ks[seen][-1])
+    res.sim_time = float(rec.state[res.steps - 1, 0])
+    res.num_hand_object_contacts = int(n_ho.max())
+    res.contact_fraction = float((n_ho[during_push] > 0).mean()) if during_push.any() else 0.0
+    res.hand_table_contact = bool((sens[:, scene.sensor_hand_table] > 0).any())
+    if trouble is not None:
+        res.reason, res.detail = trouble
+        return res
+    final = rec.state[-1, qp][scene.object_qpos : scene.object_qpos + 7].copy()
+    quat = final[3:] / np.linalg.norm(final[3:])
+    mat = np.empty(9)
+    mujoco.mju_quat2Mat(mat, quat)
+    c1 = final[:3] + mat.reshape(3, 3) @ scene.object_com  # the centre of mass
+    res.final_object_pose = final
+    res.distance_to_target = float(np.linalg.norm((c1 - start.target)[:2]))
+    res.displacement = float(np.linalg.norm((c1 - start.c0)[:2]))
+    res.rotation_deg = quat_angle_deg(start.q0, final[3:])
+    res.tilt_deg = tilt_deg(final[3:])
+    res.toppled = res.tilt_deg > cfg.topple_tilt_deg
+    if res.toppled:
+        res.reason = "toppled"
+    elif res.rotation_deg > cfg.max_rotation_deg:
+        res.reason = "rotated"
+    elif res.distance_to_target > cfg.success_distance:
+        res.reason = "not_moved" if res.displacement < cfg.not_moved_distance else "off_target"
+    else:
+        res.success, res.reason = True, "ok"
+    start.own_seconds += time.perf_counter() - t0
+    return res
+
+
+def _check_scene(scene: Scene) -> None:
+    if scene.sensor_hand_object < 0 or scene.sensor_hand_table < 0 or scene.mocap < 0:
+        raise ConfigError(
+            "the push test needs a floating-hand scene with contact sensors; "
+            "build it with dexnoma.sim.scene.build_scene"
+        )
+
+
+def push_trials(
+    scene: Scene,
+    poses: Sequence[np.ndarray] | np.ndarray,
+    u_dir,
+    config: PushConfig | None = None,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    batch_size: int | None = None,
+) -> list[TrialResult]:
+    """Push every pose ``(N, 9 + J)`` along ``u_dir``, stepped in C on ``workers`` threads
+    (default: the CPUs), ``batch_size`` trials per roll-out (default 16 per thread);
+    never raises on bad physics. Results in order; they do not depend on ``workers``."""
+    from dexnoma.sim.parallel import default_workers
+
+    config = PushConfig() if config is None else config
+    config.validate()
+    _check_scene(scene)
+    u = _as_direction(u_dir)
+    workers = default_workers() if workers is None else max(1, int(workers))
+    batch = max(1, batch_size or 16 * workers)
+    guard = NumericalGuard(config.max_velocity, config.max_angular_velocity, scene.linear_dofs)
+    data = scene.make_data()
+    out: list[TrialResult] = []
+    with RolloutRunner(scene.model, min(workers, batch), WRIST_AND_FINGERS) as runner:
+        for b in range(0, len(poses), batch):
+            starts, state0, control = [], [], []
+            for pose in poses[b : b + batch]:
+                start, s0, ctl = _prepare(scene, data, pose, u, config, guard)
+                starts.append(start)
+                if s0 is not None:
+                    state0.append(s0)
+                    control.append(ctl)
+            before = runner.seconds
+            recs = iter(runner.run(np.array(state0), np.array(control))) if state0 else iter(())
+            share = (runner.seconds - before) * runner.workers / max(1, len(state0))
+            for start in starts:
+                if start.c0 is not None:
+                    _judge(scene, config, start, next(recs), guard)
+                    start.res.wall_time = start.own_seconds + share
+                else:
+                    start.res.wall_time = start.own_seconds
+                out.append(start.res)
+                if progress is not None:
+                    progress(len(out), len(poses))
+    return out
+
+
 def push_trial(
     scene: Scene,
     data: mujoco.MjData,
     pose: np.ndarray,
     u_dir,
     config: PushConfig | None = None,
-    recorder=None,
+    recorder: Callable[[mujoco.MjData], None] | None = None,
 ) -> TrialResult:
-    """Simulate one push of ``pose (9 + J,)`` along ``u_dir``; never raises on bad physics.
-
-    ``recorder(data)``, if given, is called every ``check_every`` steps (rendering).
-    """
+    """One push of ``pose (9 + J,)`` along ``u_dir``, stepped in C in ``data``; never raises
+    on bad physics. ``recorder(data)``, if given, is called at every check with ``data``
+    set to the recorded state there (``mj_forward``; rendering)."""
     config = PushConfig() if config is None else config
+    _check_scene(scene)
     u = _as_direction(u_dir)
-    t_start = time.perf_counter()
-    res = TrialResult(success=False, reason="ok")
-    pose = np.asarray(pose, dtype=np.float64)
     guard = NumericalGuard(config.max_velocity, config.max_angular_velocity, scene.linear_dofs)
-    if not np.isfinite(pose).all():
-        res.reason, res.detail = "numerical_nan", "the pose has NaN/inf values"
-        res.wall_time = time.perf_counter() - t_start
-        return res
-    scene.reset(data, pose)
-    trouble = guard.check(data)
-    if trouble is None and penetration_failure(scene, data, config.max_initial_penetration, res):
-        res.wall_time = time.perf_counter() - t_start
-        return res
-    model = scene.model
-    c0 = scene.object_center(data)
-    q0 = scene.object_pose(data)[3:]
-    target = c0 + config.distance * u
-    wrist0 = data.mocap_pos[scene.mocap].copy()
-    n_settle, n_push, n_hold = config.num_steps(model.opt.timestep)
-    total = n_settle + n_push + n_hold
-    step_len = config.distance / n_push
-    role = scene.geom_role
-    every = config.check_every
-    mocap_pos = data.mocap_pos[scene.mocap]  # a view: writes go to MuJoCo
-    max_contacts = 0
-    contact_checks = push_checks = 0
-    hand_table = False
-    k = 0
-    while k < total and trouble is None:
-        chunk_end = min(total, k + every)
-        if chunk_end <= n_settle or k >= n_settle + n_push:  # wrist still: step in C
-            mujoco.mj_step(model, data, nstep=chunk_end - k)
-            k = chunk_end
-        while k < chunk_end:
-            j = k - n_settle
-            if 0 <= j < n_push:
-                mocap_pos[:] = wrist0 + ((j + 1) * step_len) * u
-            mujoco.mj_step(model, data)
-            k += 1
-        trouble = guard.check(data)
-        ncon = data.ncon
-        if ncon:
-            g = data.contact.geom[:ncon]
-            r1, r2 = role[g[:, 0]], role[g[:, 1]]
-            hand = (r1 == ROLE_HAND) | (r2 == ROLE_HAND)
-            n_ho = int((hand & ((r1 == ROLE_OBJECT) | (r2 == ROLE_OBJECT))).sum())
-            hand_table |= bool((hand & ((r1 == ROLE_TABLE) | (r2 == ROLE_TABLE))).any())
-        else:
-            n_ho = 0
-        max_contacts = max(max_contacts, n_ho)
-        if n_settle <= k - 1 < n_settle + n_push:
-            push_checks += 1
-            contact_checks += n_ho > 0
-        if recorder is not None:
-            recorder(data)
-    res.steps = k
-    res.sim_time = float(data.time)
-    res.num_hand_object_contacts = max_contacts
-    res.contact_fraction = contact_checks / push_checks if push_checks else 0.0
-    res.hand_table_contact = hand_table
-    if trouble is not None:
-        res.reason, res.detail = trouble
-        res.wall_time = time.perf_counter() - t_start
-        return res
-    final = scene.object_pose(data)
-    c1 = scene.object_center(data)
-    res.final_object_pose = final
-    res.distance_to_target = float(np.linalg.norm((c1 - target)[:2]))
-    res.displacement = float(np.linalg.norm((c1 - c0)[:2]))
-    res.rotation_deg = quat_angle_deg(q0, final[3:])
-    res.tilt_deg = tilt_deg(final[3:])
-    res.toppled = res.tilt_deg > config.topple_tilt_deg
-    if res.toppled:
-        res.reason = "toppled"
-    elif res.rotation_deg > config.max_rotation_deg:
-        res.reason = "rotated"
-    elif res.distance_to_target > config.success_distance:
-        res.reason = "not_moved" if res.displacement < config.not_moved_distance else "off_target"
-    else:
-        res.success, res.reason = True, "ok"
-    res.wall_time = time.perf_counter() - t_start
-    return res
+    t0 = time.perf_counter()
+    start, s0, control = _prepare(scene, data, pose, u, config, guard)
+    if s0 is not None:
+        with RolloutRunner(scene.model, 1, WRIST_AND_FINGERS, data=data) as runner:
+            rec = runner.run(s0[None], control[None])[0]
+        _judge(scene, config, start, rec, guard)
+        if recorder is not None and not rec.error:
+            model = scene.model
+            ks = check_steps(len(control), config.check_every)
+            for k in ks[ks <= start.res.steps]:
+                mujoco.mj_setState(model, data, rec.state[k - 1], STATE_SPEC)
+                mujoco.mj_setState(model, data, control[k - 1], WRIST_AND_FINGERS)
+                mujoco.mj_forward(model, data)
+                recorder(data)
+    start.res.wall_time = time.perf_counter() - t0
+    return start.res

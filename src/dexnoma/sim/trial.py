@@ -1,14 +1,17 @@
 """What every trial shares: the result record, the initial-penetration check and the
-numerical-trouble checks (NaN, MuJoCo warnings, exploding velocities).
+numerical-trouble checks (NaN, MuJoCo warnings, exploding velocities), on a live
+``MjData`` (``NumericalGuard``) or on recorded roll-out states (``recorded_trouble``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 
 import mujoco
 import numpy as np
 
+from dexnoma.sim.rollouts import warning_names
 from dexnoma.sim.scene import ROLE_HAND, ROLE_OBJECT, ROLE_TABLE, Scene
 
 # Failure reasons (the ``reason`` label); a success has reason "ok".
@@ -27,7 +30,7 @@ REASONS = (
     "slipped",  # grasp: the object moved more than the grasp threshold
 )
 
-_WARNING_NAMES = {int(v): k for k, v in mujoco.mjtWarning.__members__.items() if k != "mjNWARNING"}
+_BAD_STATE = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")  # MuJoCo reset the state
 
 
 @dataclass
@@ -96,27 +99,79 @@ class NumericalGuard:
 
     def check(self, data: mujoco.MjData) -> tuple[str, str] | None:
         """``(reason, detail)`` on trouble, else ``None``."""
-        counts = data.warning.number  # (mjNWARNING,), vectorised: the per-item loop is slow
-        if counts.any():
-            names = [_WARNING_NAMES.get(i, str(i)) for i, c in enumerate(counts.tolist()) if c]
-            if any(n in ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL") for n in names):
-                return "numerical_nan", "MuJoCo reset the state: " + ", ".join(names)
-            return "numerical_warning", "MuJoCo warnings: " + ", ".join(names)
+        trouble = warning_trouble(warning_names(data))
+        if trouble is not None:
+            return trouble
         if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
             return "numerical_nan", "NaN/inf in the state"
-        v = np.abs(data.qvel)
-        if self._lin is None or self._lin.shape != v.shape:
-            self._lin = np.zeros(v.shape, dtype=bool)
-            if self.linear_dofs is not None:
-                self._lin[self.linear_dofs] = True
-        lin = self._lin
-        vlin = float(v[lin].max()) if lin.any() else 0.0
-        vang = float(v[~lin].max()) if (~lin).any() else 0.0
-        if vlin > self.max_velocity:
-            return "numerical_velocity", f"speed {vlin:.3g} m/s > {self.max_velocity:g}"
-        if vang > self.max_angular_velocity:
-            return "numerical_velocity", f"{vang:.3g} rad/s > {self.max_angular_velocity:g}"
+        if self._lin is None or self._lin.shape != data.qvel.shape:
+            self._lin = linear_mask(data.qvel.shape[0], self.linear_dofs)
+        return _velocity_trouble(
+            np.abs(data.qvel)[None], self._lin, self.max_velocity, self.max_angular_velocity
+        )[1]
+
+
+def linear_mask(nv: int, linear_dofs=None) -> np.ndarray:
+    """``(nv,)`` True at the translational dofs."""
+    lin = np.zeros(nv, dtype=bool)
+    if linear_dofs is not None:
+        lin[linear_dofs] = True
+    return lin
+
+
+def warning_trouble(names: Sequence[str]) -> tuple[str, str] | None:
+    """The reason and detail for MuJoCo warnings ``names``; ``None`` when there are none."""
+    if not names:
         return None
+    if any(n in _BAD_STATE for n in names):
+        return "numerical_nan", "MuJoCo reset the state: " + ", ".join(names)
+    return "numerical_warning", "MuJoCo warnings: " + ", ".join(names)
+
+
+def _velocity_trouble(speed: np.ndarray, lin: np.ndarray, max_v: float, max_w: float):
+    """First row of ``speed (K, nv)`` (absolute qvel) over a limit: ``(row, (reason,
+    detail))``, or ``(K, None)``."""
+    vlin = speed[:, lin].max(axis=1) if lin.any() else np.zeros(len(speed))
+    vang = speed[:, ~lin].max(axis=1) if (~lin).any() else np.zeros(len(speed))
+    bad = np.flatnonzero((vlin > max_v) | (vang > max_w))
+    if not len(bad):
+        return len(speed), None
+    k = int(bad[0])
+    if vlin[k] > max_v:
+        return k, ("numerical_velocity", f"speed {vlin[k]:.3g} m/s > {max_v:g}")
+    return k, ("numerical_velocity", f"{vang[k]:.3g} rad/s > {max_w:g}")
+
+
+def recorded_trouble(
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    warned_from: int,
+    warnings: Sequence[str],
+    guard: NumericalGuard,
+) -> tuple[int, tuple[str, str] | None]:
+    """What ``guard.check`` would have said at a sequence of checks, from the recorded
+    ``qpos (K, nq)`` and ``qvel (K, nv)`` at those checks; the ``warnings`` count from check
+    ``warned_from`` on. Returns ``(first failing check, (reason, detail))`` or ``(K, None)``;
+    at one check warnings come first, then NaN/inf, then speed (``check``'s order)."""
+    k_max = len(qpos)
+    warn = warning_trouble(warnings)
+    k_warn = min(warned_from, k_max) if warn is not None else k_max
+    finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+    bad = np.flatnonzero(~finite)
+    k_nan = int(bad[0]) if len(bad) else k_max
+    lin = linear_mask(qvel.shape[1], guard.linear_dofs)
+    with np.errstate(invalid="ignore"):
+        k_vel, vel = _velocity_trouble(
+            np.abs(qvel[:k_nan]), lin, guard.max_velocity, guard.max_angular_velocity
+        )
+    first = min(k_warn, k_nan, k_vel)
+    if first == k_max:
+        return k_max, None
+    if first == k_warn:
+        return first, warn
+    if first == k_nan:
+        return first, ("numerical_nan", "NaN/inf in the state")
+    return first, vel
 
 
 def quat_angle_deg(q0: np.ndarray, q1: np.ndarray) -> float:

@@ -20,7 +20,7 @@ from dexnoma.errors import ConfigError
 from dexnoma.sim.augment import AugmentConfig, perturb_pose
 from dexnoma.sim.grasp import GraspConfig, force_scene_config, force_trial, lift_trial
 from dexnoma.sim.parallel import run_trials
-from dexnoma.sim.push import PushConfig, push_trial
+from dexnoma.sim.push import PushConfig, push_trials
 from dexnoma.sim.scene import Scene, SceneConfig, build_scene
 from dexnoma.sim.trial import TrialResult
 
@@ -95,21 +95,17 @@ def simulate(
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[TrialResult]:
-    """One trial per pose ``(N, D)``: the push test (push, pull) or the grasp tests."""
+    """One trial per pose ``(N, D)``: the push test (push, pull; ``push_trials``, stepped in
+    C) or the grasp tests (``run_trials``, a thread pool)."""
     if task not in TASKS:
         raise ConfigError(f"unknown task {task!r}; valid: {', '.join(TASKS)}")
     poses = np.asarray(poses, dtype=np.float64)
     if task == "grasp":
-        trial = _grasp_trial(sim)
-    else:
-        if u_dir is None:
-            raise ConfigError("a push/pull validation needs a direction; pass --direction X,Y")
-        cfg = sim.config.push
-
-        def trial(scene: Scene, data, pose) -> TrialResult:
-            return push_trial(scene, data, pose, u_dir, cfg)
-
-    return run_trials(sim.scene, trial, list(poses), workers, progress)
+        return run_trials(sim.scene, _grasp_trial(sim), list(poses), workers, progress)
+    if u_dir is None:
+        raise ConfigError("a push/pull validation needs a direction; pass --direction X,Y")
+    # stepped in C: batches through mujoco.rollout on `workers` threads
+    return push_trials(sim.scene, poses, u_dir, sim.config.push, workers, progress)
 
 
 @dataclass
