@@ -45,10 +45,14 @@ def write_json(path: Path, doc: dict) -> Path:
     return path
 
 
+TARGET_RGBA = (0.1, 0.75, 0.2, 0.55)  # the target region (success radius) on the table
+
+
 def push_video(job, placement, u: np.ndarray, *, enabled: bool = True, discs=()):
     """An ``ExecutionVideo`` for ``job``'s scene, or ``None`` (disabled, or no OpenGL:
-    a warning goes to stderr). ``discs``: table markers; with them the whole workspace is
-    in view (multi-step)."""
+    a warning goes to stderr). A single push shows its target region (a green disc of the
+    success radius) and looks at the middle of the travel. ``discs``: table markers; with
+    them the whole workspace is in view (multi-step)."""
     if not enabled:
         return None
     from dexnoma.viz.arm_render import ExecutionVideo
@@ -56,7 +60,12 @@ def push_video(job, placement, u: np.ndarray, *, enabled: bool = True, discs=())
     try:
         if discs:
             return ExecutionVideo(job.scene, np.zeros(3), u, distance=1.8, discs=discs)
-        return ExecutionVideo(job.scene, np.array([placement.x, placement.y, 0.0]), u)
+        start = np.array([placement.x, placement.y, 0.0])
+        ex = job.config.execute
+        target = start + ex.push_distance * np.asarray(u, dtype=np.float64)
+        marker = [(target, ex.success_distance, TARGET_RGBA)]
+        # look at the middle of the travel, so that start and target are both in view
+        return ExecutionVideo(job.scene, 0.5 * (start + target), u, discs=marker)
     except ConfigError as exc:
         sys.stderr.write(f"dexnoma: warning: no video ({exc})\n")
         return None

@@ -15,7 +15,7 @@ import numpy as np
 from dexnoma.errors import ConfigError
 from dexnoma.llvm_order import load_triton_first
 from dexnoma.sim.push import PushConfig, push_trial
-from dexnoma.sim.scene import Scene
+from dexnoma.sim.scene import ROLE_OBJECT, Scene
 
 
 def open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
@@ -29,6 +29,37 @@ def open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
             f"no OpenGL context for offscreen rendering ({str(exc).splitlines()[0]}); "
             "set MUJOCO_GL=egl or MUJOCO_GL=osmesa (apt-get install libosmesa6)"
         ) from None
+
+
+TARGET_RGBA = (0.1, 0.75, 0.2, 0.55)  # the target region (success radius) on the table
+
+
+def add_discs(scn: mujoco.MjvScene, discs) -> None:
+    """Draw flat discs ``(center (2|3,), radius, rgba)`` on the table top (visual only:
+    targets, goals and obstacles the physics does not know about)."""
+    for center, radius, rgba in discs:
+        if scn.ngeom >= scn.maxgeom:
+            return
+        pos = np.array([center[0], center[1], 0.001])
+        mujoco.mjv_initGeom(
+            scn.geoms[scn.ngeom],
+            mujoco.mjtGeom.mjGEOM_CYLINDER,
+            np.array([radius, 0.001, 0.0]),
+            pos,
+            np.eye(3).reshape(-1),
+            np.asarray(rgba, dtype=np.float32),
+        )
+        scn.ngeom += 1
+
+
+def travel_view_distance(scene: Scene, travel: float, fovy_deg: float | None = None) -> float:
+    """A free camera's distance (m) at which the object's whole travel, ``travel`` plus
+    its footprint and a margin, fits in the vertical field of view."""
+    fovy = float(scene.model.vis.global_.fovy if fovy_deg is None else fovy_deg)
+    object_geoms = np.flatnonzero(scene.geom_role == ROLE_OBJECT)
+    radius = float(scene.model.geom_rbound[object_geoms].max()) if object_geoms.size else 0.1
+    span = travel + 2.0 * radius + 0.15  # start to target, the object, the hand's reach
+    return max(0.6, 0.5 * span / np.tan(np.radians(0.5 * fovy)) * 1.2)
 
 
 def _camera(center: np.ndarray, u: np.ndarray, distance: float) -> mujoco.MjvCamera:
@@ -70,13 +101,16 @@ def render_push(
     data = scene.make_data()
     try:
         scene.reset(data, np.asarray(pose, dtype=np.float64))
-        center = scene.object_center(data) + 0.5 * config.distance * u
-        cam = _camera(center, u, 0.75)
+        start = scene.object_center(data)
+        target = start + config.distance * u
+        cam = _camera(0.5 * (start + target), u, travel_view_distance(scene, config.distance))
         opt = mujoco.MjvOption()
         opt.flags[mujoco.mjtVisFlag.mjVIS_CONTACTPOINT] = True
+        marker = [(target, config.success_distance, TARGET_RGBA)]
 
         def record(d: mujoco.MjData) -> None:
             renderer.update_scene(d, camera=cam, scene_option=opt)
+            add_discs(renderer.scene, marker)
             frames.append(renderer.render().copy())
 
         record(data)

@@ -14,7 +14,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from dexnoma.sim.render import open_renderer
+from dexnoma.sim.render import add_discs, open_renderer
 from dexnoma.sim.scene import Scene
 
 WIDTH, HEIGHT = 640, 480  # multiples of 16 (H.264 macro blocks)
@@ -58,24 +58,6 @@ def render_configuration(
     path = Path(path)
     iio.imwrite(path, image)
     return path
-
-
-def add_discs(scn: mujoco.MjvScene, discs) -> None:
-    """Draw flat discs ``(center (2|3,), radius, rgba)`` on the table (visual only: the
-    multi-step obstacles and goal, which the physics does not know about)."""
-    for center, radius, rgba in discs:
-        if scn.ngeom >= scn.maxgeom:
-            return
-        pos = np.array([center[0], center[1], 0.001])
-        mujoco.mjv_initGeom(
-            scn.geoms[scn.ngeom],
-            mujoco.mjtGeom.mjGEOM_CYLINDER,
-            np.array([radius, 0.001, 0.0]),
-            pos,
-            np.eye(3).reshape(-1),
-            np.asarray(rgba, dtype=np.float32),
-        )
-        scn.ngeom += 1
 
 
 class ExecutionVideo:
