@@ -1,12 +1,48 @@
-"""Grasp tests: an object the hand does not hold fails both; closing targets move inward."""
+"""Grasp tests, ours and DexGraspBench's: an analytic pinch of a box fitted to the hand
+holds under both; the same wrist with the fingers open, or away from the box, fails."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pytest
+from grasp_fixtures import pinch_box
 from sim_fixtures import box_mesh
 
-from dexnoma.sim.grasp import closing_targets, force_scene_config, force_trial, lift_trial
+from dexnoma.sim.dexgraspbench import (
+    DexGraspBenchConfig,
+    build_dgb_scene,
+    dgb_trial,
+    grasp_stages,
+)
+from dexnoma.sim.dexgraspbench_metrics import dgb_metrics, scene_contacts
+from dexnoma.sim.grasp import (
+    closing_targets,
+    force_scene_config,
+    force_trial,
+    grasp_scene_config,
+    lift_trial,
+    opened_joints,
+)
 from dexnoma.sim.scene import SceneConfig, build_scene
+
+LIGHT = SceneConfig(density=300.0)  # a 4 × 9 × 7 cm box of 77 g
+
+
+@pytest.fixture(scope="module")
+def pinch(box_scene):
+    """``(box mesh, closed pinch pose, same wrist with the open joints)``."""
+    box, pose = pinch_box(box_scene)
+    open_pose = pose.copy()
+    open_pose[9:] = np.asarray(box_scene.hand.open_pose)
+    return box, pose, open_pose
+
+
+@pytest.fixture(scope="module")
+def dgb_scene(pinch):
+    box = pinch[0]
+    return build_dgb_scene(box, [box])
 
 
 def test_no_grasp_fails_force_and_lift(box_scene, flat_push_pose):
@@ -20,18 +56,96 @@ def test_no_grasp_fails_force_and_lift(box_scene, flat_push_pose):
     assert not lift.success and lift.reason == "dropped" and abs(lift.displacement) < 0.01
 
 
-def test_closing_targets_move_contacts_toward_the_object(box_scene, flat_push_pose):
-    data = box_scene.make_data()
-    box_scene.reset(data, flat_push_pose)
-    q = data.qpos[box_scene.finger_qpos].copy()
-    targets = closing_targets(box_scene, data, box_scene_grasp_config())
-    assert targets.shape == (16,)
-    assert (targets >= box_scene.ctrl_range[:, 0]).all()
-    assert (targets <= box_scene.ctrl_range[:, 1]).all()
-    assert np.abs(targets - q).max() > 0  # the thumb base is near the box: it moves
+def test_pinch_box_touches_with_the_tips_only(pinch):
+    box, pose, _ = pinch
+    scene = build_scene(box, [box])
+    data = scene.make_data()
+    scene.reset(data, pose)
+    ho, _ = scene_contacts(scene, data, margin=1e-3)
+    names = {scene.model.body(c.hand_body).name for c in ho}
+    assert {"hand/ff_tip", "hand/mf_tip", "hand/th_tip"} <= names
+    assert all(n.endswith("_tip") or n.endswith("_distal") for n in names)
+    assert min(c.dist for c in ho) > -1e-4  # touching, not inside
+    assert box.bounds[0, 2] == 0.0 and 0.03 < box.extents.min() < 0.06
 
 
-def box_scene_grasp_config():
+def test_opening_and_closing_move_along_the_open_path(box_scene, pinch):
+    box, pose, _ = pinch
+    scene = build_scene(box, [box])
+    data = scene.make_data()
+    q = pose[9:]
+    opened = opened_joints(scene, data, pose, 0.01, 0.02)
+    q_open = np.asarray(scene.hand.open_pose)
+    moved = np.abs(opened - q) > 1e-9
+    assert moved[[1, 5, 13]].all() and not moved[8:12].any()  # the ring finger is far
+    # each moved joint lies between the grasp and the open pose
+    lam = (opened - q)[moved] / (q_open - q)[moved]
+    assert ((lam > 0) & (lam <= 1)).all()
+    pre = pose.copy()
+    pre[9:] = opened
+    scene.reset(data, pre)
+    ho, _ = scene_contacts(scene, data, margin=0.05)
+    assert min(c.dist for c in ho) == pytest.approx(0.01, abs=1e-3)
+    scene.reset(data, pose)
+    targets = closing_targets(scene, data, dataclasses.replace(_ours(), close_margin=0.005))
+    assert np.allclose(targets[moved], np.clip(2 * q - opened_joints(
+        scene, data, pose, 0.005, 0.01), *scene.ctrl_range.T)[moved])  # fmt: skip
+
+
+def _ours():
     from dexnoma.sim.grasp import GraspConfig
 
-    return GraspConfig(contact_search=0.01)
+    return GraspConfig()
+
+
+def test_pinch_holds_under_our_tests_and_open_fingers_fail(pinch):
+    box, pose, open_pose = pinch
+    free = build_scene(box, [box], force_scene_config(LIGHT))
+    table = build_scene(box, [box], grasp_scene_config(LIGHT))
+    f = force_trial(free, free.make_data(), pose)
+    assert f.success, (f.reason, f.displacement, f.rotation_deg)
+    lift = lift_trial(table, table.make_data(), pose)
+    assert lift.success and lift.displacement > 0.17
+    f_open = force_trial(free, free.make_data(), open_pose)
+    assert not f_open.success and f_open.reason == "slipped" and f_open.displacement > 0.05
+
+
+def test_pinch_holds_under_dexgraspbench_and_open_fingers_fail(pinch, dgb_scene):
+    _, pose, open_pose = pinch
+    data = dgb_scene.make_data()
+    assert dgb_scene.object_mass == pytest.approx(0.1)
+    assert dgb_scene.model.opt.impratio == 10 and dgb_scene.model.opt.noslip_iterations == 2
+    res = dgb_trial(dgb_scene, data, pose)
+    assert res.success and res.reason == "ok", (res.reason, res.displacement, res.rotation_deg)
+    assert res.steps == 6 * (2 * 10 * 10 + 10 * 50)  # all six directions, 2.8 s each
+    assert res.displacement < 0.05 and res.rotation_deg < 15
+    bad = dgb_trial(dgb_scene, data, open_pose)
+    assert not bad.success and bad.reason == "slipped" and bad.displacement >= 0.05
+
+
+def test_dexgraspbench_rejects_a_deep_pregrasp_and_squeezes_past_the_grasp(pinch, dgb_scene):
+    _, pose, _ = pinch
+    data = dgb_scene.make_data()
+    pre, grasp, squeeze = grasp_stages(dgb_scene, data, pose)
+    assert np.allclose(squeeze[9:] - grasp[9:], grasp[9:] - pre[9:])
+    assert np.allclose(pre[:9], pose[:9]) and np.allclose(squeeze[:9], pose[:9])
+    deep = pose.copy()
+    deep[0] += 0.02  # the palm 2 cm towards +x: the thumb goes into the box
+    res = dgb_trial(dgb_scene, data, deep, pregrasp=deep)
+    assert not res.success and res.reason == "penetration_object"
+    assert res.initial_penetration > 0.01 and res.steps == 0
+    shallow = dgb_trial(dgb_scene, data, pose, DexGraspBenchConfig(max_penetration=0.0))
+    assert shallow.reason != "penetration_object"  # the derived pre-grasp is clear
+
+
+def test_dexgraspbench_metrics_of_the_pinch(pinch, dgb_scene):
+    box, pose, open_pose = pinch
+    data = dgb_scene.make_data()
+    rho = float(np.linalg.norm(box.vertices - box.center_mass, axis=1).max())
+    m = dgb_metrics(dgb_scene, data, pose, length=rho)
+    assert m["ho_pene"] < 1e-4 and m["self_pene"] == 0.0
+    assert m["contact_num"] == 3 and m["num_tip_contacts"] == 3  # ff, mf, thumb tips
+    assert 0.0 <= m["contact_dist"] < 0.005  # the ring finger is 1 cm (the margin) away
+    assert m["q1"] > 0.0  # two pads against the thumb: force closure with friction
+    m_open = dgb_metrics(dgb_scene, data, open_pose, length=rho)
+    assert m_open["q1"] == 0.0 and m_open["contact_num"] < 3

@@ -1,15 +1,17 @@
 """Grasp tests: DexGraspNet-style external forces and a 0.2 m lift.
 
-Both start at the grasp pose with the finger targets closed by ``close_margin`` toward the
-contacts: for every hand geom within ``contact_search`` of the object, the finger joints
-move (least squares through the contact-point Jacobian) so that the point moves
-``close_margin`` toward the object. Tightening makes the fingers squeeze.
+Both start at the grasp pose and squeeze: the finger targets ramp over ``close_time``
+from the pose's joints to ``closing_targets`` = ``2 q − q_open``, where ``q_open`` opens
+every finger within ``contact_search`` of the object towards the hand's open pose until
+it is ``close_margin`` clear (``opened_joints``), so the squeeze closes about as far
+along the same joint path (DexGraspBench's squeeze, ``sim/dexgraspbench.py``).
 
 - force test (``force_trial``, a scene without table and gravity, ``force_scene_config``):
-  for each of ±x, ±y, ±z separately, settle ``settle_time`` then apply ``m · force_accel``
-  to the object for ``force_time``; it passes if the object's centre moves less than
-  ``max_translation`` and turns less than ``max_rotation_deg`` in every direction.
-- lift test (``lift_trial``, the normal table scene): settle, raise the wrist
+  for each of ±x, ±y, ±z separately, settle ``settle_time`` (closing) then apply
+  ``m · force_accel`` to the object for ``force_time``; it passes if the object's centre
+  moves less than ``max_translation`` and turns less than ``max_rotation_deg`` in every
+  direction.
+- lift test (``lift_trial``, the normal table scene): settle (closing), raise the wrist
   ``lift_height`` at ``lift_speed``, hold ``hold_time``; it passes if the object's centre
   rose at least ``lift_height − lift_tolerance``.
 """
@@ -23,7 +25,7 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from dexnoma.sim.scene import ROLE_HAND, ROLE_OBJECT, Scene, SceneConfig
+from dexnoma.sim.scene import HAND_PREFIX, ROLE_HAND, ROLE_OBJECT, Scene, SceneConfig
 from dexnoma.sim.trial import NumericalGuard, TrialResult, penetration_failure, quat_angle_deg
 
 DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1.0]])
@@ -32,6 +34,7 @@ DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], 
 @dataclass(frozen=True)
 class GraspConfig:
     close_margin: float = 0.005
+    close_time: float = 0.1
     contact_search: float = 0.01
     max_joint_step: float = 0.3
     settle_time: float = 0.3
@@ -51,45 +54,124 @@ class GraspConfig:
         return asdict(self)
 
 
+def grasp_scene_config(config: SceneConfig) -> SceneConfig:
+    """The scene for the lift test: ``config`` with an elliptic friction cone (the
+    pyramidal cone's soft friction lets a fingertip grasp creep; see ``docs/sim.md``)."""
+    return dataclasses.replace(config, cone="elliptic")
+
+
 def force_scene_config(config: SceneConfig) -> SceneConfig:
-    """The scene for the force test: no table, no gravity."""
-    return dataclasses.replace(config, table=False, gravity=(0.0, 0.0, 0.0))
+    """The scene for the force test: :func:`grasp_scene_config`, no table, no gravity."""
+    return dataclasses.replace(grasp_scene_config(config), table=False, gravity=(0.0, 0.0, 0.0))
+
+
+def finger_chains(scene: Scene) -> list[np.ndarray]:
+    """Per fingertip of the hand spec, the body ids of its finger (the tip up to, not
+    including, the palm body), tip first."""
+    m = scene.model
+    out = []
+    for tip in scene.hand.tip_bodies:
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, HAND_PREFIX + tip)
+        chain = []
+        while b > 0 and b != scene.palm_body:
+            chain.append(b)
+            b = int(m.body_parentid[b])
+        out.append(np.array(chain, dtype=np.int64))
+    return out
 
 
 def closing_targets(scene: Scene, data: mujoco.MjData, config: GraspConfig) -> np.ndarray:
-    """``(J,)`` finger targets moving the near-contact points ``close_margin`` inward.
+    """``(J,)`` finger targets that squeeze: ``2 q − q_open(close_margin)``.
 
-    ``data`` must hold the grasp pose (after ``mj_forward``).
+    ``q_open`` opens every finger within ``contact_search`` of the object until it is
+    ``close_margin`` clear (:func:`opened_joints`); mirroring it about the grasp closes the
+    fingers by about as much, along the same joint path (DexGraspBench's squeeze). Each
+    joint moves at most ``max_joint_step``; targets are clipped to the control range.
+    ``data`` is left at the grasp pose.
     """
+    pose = np.concatenate([_palm_of(scene, data), data.qpos[scene.finger_qpos]])
+    q = pose[9:]
+    opened = opened_joints(scene, data, pose, config.close_margin, config.contact_search)
+    dq = np.clip(q - opened, -config.max_joint_step, config.max_joint_step)
+    return np.clip(q + dq, scene.ctrl_range[:, 0], scene.ctrl_range[:, 1])
+
+
+def _palm_of(scene: Scene, data: mujoco.MjData) -> np.ndarray:
+    """``(9,)`` ``[t, rot6d]`` of the palm in ``data`` (floating mount)."""
+    rot = data.xmat[scene.palm_body].reshape(3, 3)
+    return np.concatenate([data.xpos[scene.palm_body], rot[:, 0], rot[:, 1]])
+
+
+def _finger_joints(scene: Scene) -> np.ndarray:
+    """``(J,)`` model joint ids in pose order."""
     m = scene.model
-    q = data.qpos[scene.finger_qpos].copy()
+    by_adr = {int(m.jnt_qposadr[j]): j for j in range(m.njnt)}
+    return np.array([by_adr[int(a)] for a in scene.finger_qpos], dtype=np.int64)
+
+
+def _finger_joint_masks(scene: Scene) -> list[np.ndarray]:
+    """Per finger chain, a ``(J,)`` mask of the pose joints that move it."""
+    bodies = scene.model.jnt_bodyid[_finger_joints(scene)]
+    return [np.isin(bodies, chain) for chain in finger_chains(scene)]
+
+
+def finger_clearance(scene: Scene, data: mujoco.MjData, chain: np.ndarray, cap: float) -> float:
+    """Smallest distance (m, capped at ``cap``) from the geoms of ``chain`` to the object at
+    the kinematics in ``data`` (``mj_kinematics`` must have run)."""
+    m = scene.model
     hand_g = np.where(scene.geom_role == ROLE_HAND)[0]
     obj_g = np.where(scene.geom_role == ROLE_OBJECT)[0]
-    com = scene.object_center(data)
-    rows = []
-    fromto = np.zeros(6)
-    jacp = np.zeros((3, m.nv))
-    for g in hand_g:
-        best, best_ft = np.inf, None
+    best = cap
+    for g in hand_g[np.isin(m.geom_bodyid[hand_g], chain)]:
         for o in obj_g:
-            dist = mujoco.mj_geomDistance(m, data, int(g), int(o), config.contact_search, fromto)
-            if dist < best:
-                best, best_ft = dist, fromto.copy()
-        if best >= config.contact_search or best_ft is None:
+            best = min(best, mujoco.mj_geomDistance(m, data, int(g), int(o), cap, None))
+    return float(best)
+
+
+def opened_joints(
+    scene: Scene,
+    data: mujoco.MjData,
+    pose: np.ndarray,
+    distance: float,
+    search: float,
+    iterations: int = 12,
+) -> np.ndarray:
+    """``(J,)`` joints of ``pose`` with each finger moved towards the open pose
+    (``q(λ) = q + λ (q_open − q)``, per finger the smallest ``λ ∈ [0, 1]``, by bisection)
+    until the finger is ``distance`` clear of the object; fingers farther than ``search``
+    stay. Leaves ``data`` at ``pose`` (after ``mj_forward``).
+    """
+    pose = np.asarray(pose, dtype=np.float64)
+    q = pose[9:].copy()
+    lo, hi = scene.model.jnt_range[_finger_joints(scene)].T
+    q_open = np.clip(_open_pose(scene), lo, hi)
+    out = q.copy()
+    scene.reset(data, pose)
+    for chain, mask in zip(finger_chains(scene), _finger_joint_masks(scene), strict=True):
+        if finger_clearance(scene, data, chain, search) >= search:
             continue
-        p = best_ft[:3]
-        n = best_ft[3:] - p if best > 1e-4 else com - p
-        if np.linalg.norm(n) < 1e-9:
-            continue
-        n = n / np.linalg.norm(n)
-        mujoco.mj_jac(m, data, jacp, None, p, int(m.geom_bodyid[g]))
-        rows.append(n @ jacp[:, scene.finger_dof])
-    if not rows:
-        return q
-    A = np.asarray(rows)
-    dq = np.linalg.lstsq(A, np.full(len(rows), config.close_margin), rcond=1e-6)[0]
-    dq = np.clip(dq, -config.max_joint_step, config.max_joint_step)
-    return np.clip(q + dq, scene.ctrl_range[:, 0], scene.ctrl_range[:, 1])
+
+        def clear(lam: float, chain=chain, mask=mask) -> float:
+            data.qpos[scene.finger_qpos[mask]] = q[mask] + lam * (q_open[mask] - q[mask])
+            mujoco.mj_kinematics(scene.model, data)
+            c = finger_clearance(scene, data, chain, distance + 1e-3)
+            data.qpos[scene.finger_qpos[mask]] = q[mask]
+            return c
+
+        lo, hi = 0.0, 1.0
+        if clear(hi) >= distance:
+            for _ in range(iterations):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if clear(mid) >= distance else (mid, hi)
+        out[mask] = q[mask] + hi * (q_open[mask] - q[mask])
+    mujoco.mj_forward(scene.model, data)
+    return out
+
+
+def _open_pose(scene: Scene) -> np.ndarray:
+    """The hand spec's open pose (zeros if it has none; ``HandModel.open_pose``)."""
+    n = len(scene.finger_qpos)
+    return np.zeros(n) if scene.hand.open_pose is None else np.asarray(scene.hand.open_pose)
 
 
 def _start(scene, data, pose, config, res) -> np.ndarray | None:
@@ -100,9 +182,20 @@ def _start(scene, data, pose, config, res) -> np.ndarray | None:
     scene.reset(data, pose)
     if penetration_failure(scene, data, config.max_initial_penetration, res):
         return None
-    targets = closing_targets(scene, data, config)
-    scene.reset(data, pose, joint_targets=targets)
-    return targets
+    return closing_targets(scene, data, config)
+
+
+def _closing(scene: Scene, data, pose: np.ndarray, targets: np.ndarray, config: GraspConfig):
+    """A step callback ramping the finger targets from the pose's joints to ``targets``
+    over ``close_time`` (a step change kicks the object out of a fingertip grasp)."""
+    q = np.clip(np.asarray(pose, dtype=np.float64)[9:], *scene.ctrl_range.T)
+    n = max(1, int(round(config.close_time / scene.model.opt.timestep)))
+
+    def before(k: int) -> None:
+        if k < n:
+            data.ctrl[scene.finger_ctrl] = q + (k + 1) / n * (targets - q)
+
+    return before
 
 
 def _steps(scene, data, n, guard, before=None):
@@ -132,8 +225,9 @@ def force_trial(
     if targets is not None:
         force = scene.object_mass * config.force_accel
         for direction in DIRECTIONS:
-            scene.reset(data, pose, joint_targets=targets)
-            trouble = _steps(scene, data, int(round(config.settle_time / dt)), guard)
+            scene.reset(data, pose)
+            close = _closing(scene, data, pose, targets, config)
+            trouble = _steps(scene, data, int(round(config.settle_time / dt)), guard, close)
             c0, q0 = scene.object_center(data), scene.object_pose(data)[3:]
             if trouble is None:
                 data.xfrc_applied[scene.object_body, :3] = force * direction
@@ -164,7 +258,10 @@ def lift_trial(
     res = TrialResult(success=False, reason="ok")
     guard = NumericalGuard(config.max_velocity, config.max_angular_velocity, scene.linear_dofs)
     dt = scene.model.opt.timestep
-    if _start(scene, data, pose, config, res) is not None:
+    targets = _start(scene, data, pose, config, res)
+    if targets is not None:
+        scene.reset(data, pose)
+        close = _closing(scene, data, pose, targets, config)
         c0 = scene.object_center(data)
         wrist0 = data.mocap_pos[scene.mocap].copy()
         n_settle = int(round(config.settle_time / dt))
@@ -173,6 +270,7 @@ def lift_trial(
         dz = config.lift_height / n_lift
 
         def move(k: int) -> None:
+            close(k)
             j = k - n_settle
             if 0 <= j < n_lift:
                 data.mocap_pos[scene.mocap, 2] = wrist0[2] + (j + 1) * dz
