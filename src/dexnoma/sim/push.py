@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
 import mujoco
@@ -48,6 +49,7 @@ from dexnoma.sim.trial import (
     recorded_trouble,
     tilt_deg,
 )
+from dexnoma.types import PushDirection
 
 
 @dataclass(frozen=True)
@@ -90,12 +92,7 @@ class PushConfig:
 
 
 def _as_direction(u_dir) -> np.ndarray:
-    u = np.asarray(u_dir, dtype=np.float64).reshape(-1)
-    if u.size == 2:
-        u = np.array([u[0], u[1], 0.0])
-    if u.size != 3 or abs(u[2]) > 1e-9 or not np.linalg.norm(u) > 1e-9:
-        raise ConfigError("u_dir must be a non-zero direction in the table plane (z = 0)")
-    return u / np.linalg.norm(u)
+    return PushDirection.of(u_dir).vector
 
 
 def check_steps(total: int, every: int) -> np.ndarray:
@@ -226,27 +223,47 @@ def push_trials(
     guard = NumericalGuard(config.max_velocity, config.max_angular_velocity, scene.linear_dofs)
     data = scene.make_data()
     out: list[TrialResult] = []
-    with RolloutRunner(scene.model, min(workers, batch), WRIST_AND_FINGERS) as runner:
+
+    def prepare(chunk):
+        prepared = [_prepare(scene, data, pose, u, config, guard) for pose in chunk]
+        sims = [(s0, ctl) for _, s0, ctl in prepared if s0 is not None]
+        return [p[0] for p in prepared], sims
+
+    def roll(sims) -> tuple[list[Recording], float]:
+        if not sims:
+            return [], 0.0
+        t0 = time.perf_counter()
+        recs = runner.run(np.array([s for s, _ in sims]), np.array([c for _, c in sims]))
+        return recs, time.perf_counter() - t0
+
+    def finish(starts, recs, seconds) -> None:
+        share = seconds * runner.workers / max(1, len(recs))  # thread-seconds per trial
+        recs = iter(recs)
+        for start in starts:
+            if start.c0 is not None:
+                _judge(scene, config, start, next(recs), guard)
+                start.res.wall_time = start.own_seconds + share
+            else:
+                start.res.wall_time = start.own_seconds
+            out.append(start.res)
+            if progress is not None:
+                progress(len(out), len(poses))
+
+    # a pipeline: Python prepares batch b + 1 and judges batch b - 1 while batch b is
+    # stepped in C (mujoco.rollout releases the GIL); one roll-out at a time
+    with (
+        RolloutRunner(scene.model, min(workers, batch), WRIST_AND_FINGERS) as runner,
+        ThreadPoolExecutor(max_workers=1, thread_name_prefix="dexnoma-rollout") as stepper,
+    ):
+        pending = None
         for b in range(0, len(poses), batch):
-            starts, state0, control = [], [], []
-            for pose in poses[b : b + batch]:
-                start, s0, ctl = _prepare(scene, data, pose, u, config, guard)
-                starts.append(start)
-                if s0 is not None:
-                    state0.append(s0)
-                    control.append(ctl)
-            before = runner.seconds
-            recs = iter(runner.run(np.array(state0), np.array(control))) if state0 else iter(())
-            share = (runner.seconds - before) * runner.workers / max(1, len(state0))
-            for start in starts:
-                if start.c0 is not None:
-                    _judge(scene, config, start, next(recs), guard)
-                    start.res.wall_time = start.own_seconds + share
-                else:
-                    start.res.wall_time = start.own_seconds
-                out.append(start.res)
-                if progress is not None:
-                    progress(len(out), len(poses))
+            starts, sims = prepare(poses[b : b + batch])
+            running = (starts, stepper.submit(roll, sims))
+            if pending is not None:
+                finish(pending[0], *pending[1].result())
+            pending = running
+        if pending is not None:
+            finish(pending[0], *pending[1].result())
     return out
 
 

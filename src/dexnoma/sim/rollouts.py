@@ -22,7 +22,6 @@ A MuJoCo error in a batch reruns its trials one by one; the failing ones get ``e
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import mujoco
@@ -94,7 +93,6 @@ class RolloutRunner:
         else:
             self._data = [mujoco.MjData(model) for _ in range(self.workers)]
         self._single: mj_rollout.Rollout | None = None
-        self.seconds = 0.0  # wall time spent inside mujoco.rollout
 
     def close(self) -> None:
         self._pool.close()
@@ -122,15 +120,12 @@ class RolloutRunner:
             return []
         extra = np.ascontiguousarray(np.concatenate([control, control[:, -1:]], axis=1))
         model = self.model if models is None else list(models)
-        t0 = time.perf_counter()
         try:
             state, sens = self._pool.rollout(
                 model, self._data, state0, extra, control_spec=self.control_spec
             )
         except _MJ_ERRORS:
-            self.seconds += time.perf_counter() - t0
             return [self._one(i, state0, control, models) for i in range(n)]
-        self.seconds += time.perf_counter() - t0
         clock = np.concatenate([state0[:, :1], state[:, :, 0]], axis=1)
         stalled = np.diff(clock, axis=1) <= 0  # (N, T + 1): this step did not run
         out = []
