@@ -149,3 +149,22 @@ def test_dexgraspbench_metrics_of_the_pinch(pinch, dgb_scene):
     assert m["q1"] > 0.0  # two pads against the thumb: force closure with friction
     m_open = dgb_metrics(dgb_scene, data, open_pose, length=rho)
     assert m_open["q1"] == 0.0 and m_open["contact_num"] < 3
+
+
+def test_validate_api_runs_either_protocol_and_rejects_an_unknown_one(pinch):
+    from dexnoma.errors import ConfigError
+    from dexnoma.sim.validate import ObjectSim, ValidateConfig, validate
+
+    box, pose, open_pose = pinch
+    poses = np.stack([pose, open_pose])
+    sim = ObjectSim.from_mesh(box, [box], ValidateConfig(grasp_protocol="dexgraspbench"))
+    report = validate(sim, poses, None, "grasp", workers=1)
+    assert report.labels()["success"].tolist() == [True, False]
+    assert report.summary()["mean_q1_success"] > 0
+    given = validate(sim, poses[:1], None, "grasp", workers=1, pregrasp=open_pose[None])
+    assert given.results[0].steps > 0  # the given pre-grasp (open fingers) is clear
+    with pytest.raises(ConfigError, match="pregrasp poses must match"):
+        validate(sim, poses, None, "grasp", pregrasp=poses[:1])
+    bad = ObjectSim.from_mesh(box, [box], ValidateConfig(grasp_protocol="graspit"))
+    with pytest.raises(ConfigError, match="unknown grasp protocol 'graspit'; valid: dexnoma"):
+        validate(bad, poses, None, "grasp")

@@ -7,7 +7,6 @@ report.labels()        # success, reason, metrics per pose (originals + kept per
 
 from __future__ import annotations
 
-import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -18,7 +17,15 @@ import trimesh
 
 from dexnoma.errors import ConfigError
 from dexnoma.sim.augment import AugmentConfig, perturb_pose
-from dexnoma.sim.grasp import GraspConfig, force_scene_config, force_trial, lift_trial
+from dexnoma.sim.dexgraspbench import DexGraspBenchConfig
+from dexnoma.sim.grasp import GraspConfig
+from dexnoma.sim.grasp_validate import (
+    grasp_items,
+    grasp_metric_labels,
+    grasp_scene,
+    grasp_summary,
+    grasp_trial,
+)
 from dexnoma.sim.parallel import run_trials
 from dexnoma.sim.push import PushConfig, push_trials
 from dexnoma.sim.scene import Scene, SceneConfig, build_scene
@@ -34,6 +41,8 @@ class ValidateConfig:
     scene: SceneConfig = field(default_factory=SceneConfig)
     push: PushConfig = field(default_factory=PushConfig)
     grasp: GraspConfig = field(default_factory=GraspConfig)
+    grasp_protocol: str = "dexnoma"  # or "dexgraspbench" (sim/grasp_validate.py)
+    dexgraspbench: DexGraspBenchConfig = field(default_factory=DexGraspBenchConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     hand: str = "allegro"
 
@@ -49,7 +58,6 @@ class ObjectSim:
     mesh: trimesh.Trimesh
     parts: tuple[trimesh.Trimesh, ...]
     config: ValidateConfig
-    _force_scene: Scene | None = None
 
     @classmethod
     def from_mesh(
@@ -60,31 +68,7 @@ class ObjectSim:
 
     @property
     def force_scene(self) -> Scene:
-        if self._force_scene is None:
-            self._force_scene = build_scene(
-                self.mesh, self.parts, force_scene_config(self.config.scene), hand=self.config.hand
-            )
-        return self._force_scene
-
-
-def _grasp_trial(sim: ObjectSim):
-    force_data: dict[int, object] = {}
-
-    def trial(scene: Scene, data, pose) -> TrialResult:
-        key = threading.get_ident()
-        fdata = force_data.get(key)
-        if fdata is None:
-            fdata = force_data[key] = sim.force_scene.make_data()
-        force = force_trial(sim.force_scene, fdata, pose, sim.config.grasp)
-        if not force.success:
-            return force
-        lift = lift_trial(scene, data, pose, sim.config.grasp)
-        lift.wall_time += force.wall_time
-        lift.sim_time += force.sim_time
-        lift.steps += force.steps
-        return lift
-
-    return trial
+        return grasp_scene(self, "force")
 
 
 def simulate(
@@ -94,14 +78,17 @@ def simulate(
     task: str = "push",
     workers: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    pregrasp: np.ndarray | None = None,
 ) -> list[TrialResult]:
     """One trial per pose ``(N, D)``: the push test (push, pull; ``push_trials``, stepped in
-    C) or the grasp tests (``run_trials``, a thread pool)."""
+    C) or the grasp tests of ``config.grasp_protocol`` (``run_trials``, a thread pool;
+    ``pregrasp (N, D)``: optional pre-grasps for the DexGraspBench protocol)."""
     if task not in TASKS:
         raise ConfigError(f"unknown task {task!r}; valid: {', '.join(TASKS)}")
     poses = np.asarray(poses, dtype=np.float64)
     if task == "grasp":
-        return run_trials(sim.scene, _grasp_trial(sim), list(poses), workers, progress)
+        items = grasp_items(poses, pregrasp)
+        return run_trials(sim.scene, grasp_trial(sim), items, workers, progress)
     if u_dir is None:
         raise ConfigError("a push/pull validation needs a direction; pass --direction X,Y")
     # stepped in C: batches through mujoco.rollout on `workers` threads
@@ -118,6 +105,7 @@ class ValidationReport:
     num_original: int
     num_augment_trials: int
     seconds: float
+    extra: dict[str, np.ndarray] = field(default_factory=dict)  # grasp: dgb_* metrics
 
     def labels(self) -> dict[str, np.ndarray]:
         r = self.results
@@ -140,6 +128,7 @@ class ValidationReport:
             "wall_time": np.array([x.wall_time for x in r]),
             "augmented": self.source >= 0,
             "source_index": self.source.astype(np.int64),
+            **self.extra,
         }
 
     def summary(self) -> dict:
@@ -156,6 +145,7 @@ class ValidationReport:
             "num_trials": trials,
             "seconds": round(self.seconds, 3),
             "trials_per_second": round(trials / max(self.seconds, 1e-9), 3),
+            **grasp_summary(self.extra, self.results[: self.num_original]),
         }
 
 
@@ -168,13 +158,15 @@ def validate(
     workers: int | None = None,
     augment: bool = False,
     progress: Callable[[int, int], None] | None = None,
+    pregrasp: np.ndarray | None = None,
 ) -> ValidationReport:
     """Simulate every pose; with ``augment``, perturb each success
     ``config.augment.num_per_pose`` times (stream = the pose's index), re-validate them
-    and keep those that succeed."""
+    and keep those that succeed. A grasp report also carries DexGraspBench's metrics
+    (``dgb_*`` labels) and ``pregrasp (N, D)`` optional pre-grasps of the originals."""
     t0 = time.perf_counter()
     poses = np.asarray(poses, dtype=np.float64)
-    results = simulate(sim, poses, u_dir, task, workers, progress)
+    results = simulate(sim, poses, u_dir, task, workers, progress, pregrasp)
     all_poses, source = [poses], [np.full(len(poses), -1)]
     kept: list[TrialResult] = []
     n_aug = 0
@@ -196,11 +188,13 @@ def validate(
             all_poses.append(cand_a[ok])
             source.append(parents_a[ok])
             kept = [a for a in aug if a.success]
+    out_poses = np.concatenate(all_poses)
     return ValidationReport(
-        poses=np.concatenate(all_poses),
+        poses=out_poses,
         results=list(results) + kept,
         source=np.concatenate(source),
         num_original=len(poses),
         num_augment_trials=n_aug,
         seconds=time.perf_counter() - t0,
+        extra=grasp_metric_labels(sim, out_poses) if task == "grasp" else {},
     )

@@ -1,0 +1,148 @@
+"""The grasp branch of ``sim.validate``: the two protocols and the grasp metric labels.
+
+    trial = grasp_trial(sim)                  # for run_trials: (scene, data, item) -> result
+    labels = grasp_metric_labels(sim, poses)  # DexGraspBench's metrics per pose
+
+Protocols (``ValidateConfig.grasp_protocol``):
+
+- ``dexnoma``: our force test in a table-less, gravity-free scene, then (if it passes) the
+  lift test on the table (``sim/grasp.py``); both scenes use an elliptic friction cone;
+- ``dexgraspbench``: DexGraspBench's six-direction test in its own scene
+  (``sim/dexgraspbench.py``); an item may carry its pre-grasp: ``(pose, pregrasp)``.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from dexnoma.errors import ConfigError
+from dexnoma.sim.dexgraspbench import build_dgb_scene, dgb_trial
+from dexnoma.sim.grasp import force_scene_config, force_trial, grasp_scene_config, lift_trial
+from dexnoma.sim.scene import Scene, build_scene
+from dexnoma.sim.trial import TrialResult
+
+PROTOCOLS = ("dexnoma", "dexgraspbench")
+
+
+def check_protocol(protocol: str) -> str:
+    if protocol not in PROTOCOLS:
+        raise ConfigError(f"unknown grasp protocol {protocol!r}; valid: {', '.join(PROTOCOLS)}")
+    return protocol
+
+
+def grasp_scene(sim, kind: str) -> Scene:
+    """The object's ``"force"``, ``"lift"`` or ``"dexgraspbench"`` scene, built on first use
+    and cached on ``sim`` (an ``ObjectSim``)."""
+    cache = sim.__dict__.setdefault("_grasp_scenes", {})
+    if kind not in cache:
+        cfg, hand = sim.config, sim.config.hand
+        if kind == "dexgraspbench":
+            cache[kind] = build_dgb_scene(sim.mesh, sim.parts, cfg.dexgraspbench, hand=hand)
+        else:
+            scene_cfg = (force_scene_config if kind == "force" else grasp_scene_config)(cfg.scene)
+            cache[kind] = build_scene(sim.mesh, sim.parts, scene_cfg, hand=hand)
+    return cache[kind]
+
+
+def _per_thread(scene: Scene):
+    local = threading.local()
+
+    def data():
+        d = getattr(local, "data", None)
+        if d is None:
+            d = local.data = scene.make_data()
+        return d
+
+    return data
+
+
+def grasp_trial(sim):
+    """A ``run_trials`` trial ``(scene, data, item) -> TrialResult`` of the configured
+    protocol; ``item`` is a pose ``(D,)`` or ``(pose, pregrasp)``. The scene ``run_trials``
+    passes is not used (each protocol has its own)."""
+    protocol = check_protocol(sim.config.grasp_protocol)
+    if protocol == "dexgraspbench":
+        scene = grasp_scene(sim, "dexgraspbench")
+        data = _per_thread(scene)
+
+        def dgb(_scene, _data, item) -> TrialResult:
+            pose, pre = item if isinstance(item, tuple) else (item, None)
+            return dgb_trial(scene, data(), pose, sim.config.dexgraspbench, pre)
+
+        return dgb
+    force_scene, lift_scene = grasp_scene(sim, "force"), grasp_scene(sim, "lift")
+    force_data, lift_data = _per_thread(force_scene), _per_thread(lift_scene)
+
+    def ours(_scene, _data, item) -> TrialResult:
+        pose = item[0] if isinstance(item, tuple) else item
+        force = force_trial(force_scene, force_data(), pose, sim.config.grasp)
+        if not force.success:
+            return force
+        lift = lift_trial(lift_scene, lift_data(), pose, sim.config.grasp)
+        lift.wall_time += force.wall_time
+        lift.sim_time += force.sim_time
+        lift.steps += force.steps
+        return lift
+
+    return ours
+
+
+def grasp_items(poses: np.ndarray, pregrasp: np.ndarray | None) -> list:
+    """``run_trials`` items: poses, or ``(pose, pregrasp)`` pairs when pre-grasps are given."""
+    if pregrasp is None:
+        return list(poses)
+    pregrasp = np.asarray(pregrasp, dtype=np.float64)
+    if pregrasp.shape != poses.shape:
+        raise ConfigError(
+            f"pregrasp poses must match the poses' shape {poses.shape}, got {pregrasp.shape}"
+        )
+    return list(zip(poses, pregrasp, strict=True))
+
+
+METRIC_LABELS = (
+    "ho_pene",
+    "self_pene",
+    "contact_num",
+    "contact_dist",
+    "contact_consis",
+    "q1",
+    "num_tip_contacts",
+)
+
+
+def grasp_metric_labels(sim, poses: np.ndarray) -> dict[str, np.ndarray]:
+    """DexGraspBench's metrics (``sim/dexgraspbench_metrics.py``) per pose ``(N, D)`` in
+    its scene, as labels ``dgb_<name> (N,)``; Q1's ρ is the largest distance from the
+    mesh's centre of mass to its vertices (as ``eval.wrench``)."""
+    from dexnoma.sim.dexgraspbench_metrics import dgb_metrics
+
+    scene = grasp_scene(sim, "dexgraspbench")
+    data = scene.make_data()
+    verts = np.asarray(sim.mesh.vertices)
+    rho = float(np.linalg.norm(verts - np.asarray(sim.mesh.center_mass), axis=1).max())
+    rows = [dgb_metrics(scene, data, p, length=rho) for p in np.asarray(poses, np.float64)]
+    return {
+        f"dgb_{k}": np.array([r[k] for r in rows], dtype=np.int64 if "num" in k else np.float64)
+        for k in METRIC_LABELS
+    }
+
+
+def grasp_summary(extra: dict[str, np.ndarray], results: list[TrialResult]) -> dict:
+    """Summary figures of a grasp report's originals: mean hand–object penetration (m),
+    the fraction within 2 mm, mean Q1 of the successes (``{}`` for a push report)."""
+    if "dgb_ho_pene" not in extra:
+        return {}
+    n = len(results)
+    pene = extra["dgb_ho_pene"][:n]
+    ok = np.array([r.success for r in results], dtype=bool)
+    q1 = extra["dgb_q1"][:n]
+    return {
+        "mean_penetration": round(float(pene.mean()), 6) if n else 0.0,
+        "fraction_penetration_le_2mm": round(float((pene <= 0.002).mean()), 4) if n else 0.0,
+        "mean_q1_success": round(float(q1[ok].mean()), 5) if ok.any() else None,
+        "success_rate_penetration_le_2mm": round(float((ok & (pene <= 0.002)).mean()), 4)
+        if n
+        else 0.0,
+    }
