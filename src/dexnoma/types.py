@@ -17,6 +17,7 @@ Shape glossary: ``B`` poses in a batch, ``L`` links (bodies) of the hand, ``P`` 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,29 +67,62 @@ class HandPose:
         return int(self.t.shape[0])
 
 
-def push_direction(values) -> tuple[float, float, float]:
-    """A unit push direction ``u_dir`` in the table plane from ``(x, y)``, ``(x, y, z)`` or
-    the string ``"x,y"``. A z component other than 0 or a zero vector is a ``ConfigError``.
+@dataclass(frozen=True)
+class PushDirection:
+    """A unit push direction ``u_dir`` in the table plane (z = 0), made once from what a
+    user or a file gives: ``(x, y)``, ``(x, y, 0)``, an array, the string ``"x,y"`` or
+    ``"x,y,0"``, or a ``PushDirection``. A z component other than 0, a zero, non-finite or
+    non-numeric vector is a ``ConfigError``. The frame is the caller's: the object frame
+    for synthesis, sampling and validation, the world (table) frame for push and eval.
     """
-    from dexnoma.errors import ConfigError
 
-    if isinstance(values, str):
+    x: float
+    y: float
+
+    @classmethod
+    def of(cls, value) -> PushDirection:
+        from dexnoma.errors import ConfigError
+
+        if isinstance(value, PushDirection):
+            return value
+        if isinstance(value, str):
+            try:
+                value = [float(v) for v in value.split(",")]
+            except ValueError:
+                raise ConfigError(f"direction {value!r} is not numbers; use X,Y like 1,0") from None
         try:
-            values = [float(v) for v in values.split(",")]
-        except ValueError:
-            raise ConfigError(f"direction {values!r} is not numbers; use X,Y like 1,0") from None
-    vals = [float(v) for v in values]
-    if len(vals) not in (2, 3):
-        raise ConfigError(f"direction needs 2 values X,Y (got {len(vals)}); e.g. 1,0")
-    if len(vals) == 3 and abs(vals[2]) > 1e-9:
-        raise ConfigError(
-            f"direction must lie in the table plane (z = 0), got z = {vals[2]}; give X,Y only"
-        )
-    x, y = vals[0], vals[1]
-    norm = (x * x + y * y) ** 0.5
-    if not norm > 1e-9 or norm != norm:
-        raise ConfigError("direction must be a non-zero finite vector X,Y; e.g. 1,0")
-    return (x / norm, y / norm, 0.0)
+            vals = [float(v) for v in np.asarray(value, dtype=np.float64).reshape(-1)]
+        except (TypeError, ValueError):
+            raise ConfigError(f"direction {value!r} is not numbers; use X,Y like 1,0") from None
+        if len(vals) not in (2, 3):
+            raise ConfigError(f"direction needs 2 values X,Y (got {len(vals)}); e.g. 1,0")
+        if len(vals) == 3 and abs(vals[2]) > 1e-9:
+            raise ConfigError(
+                f"direction must lie in the table plane (z = 0), got z = {vals[2]}; give X,Y only"
+            )
+        x, y = vals[0], vals[1]
+        norm = math.hypot(x, y)
+        if not (math.isfinite(norm) and norm > 1e-9):
+            raise ConfigError("direction must be a non-zero finite vector X,Y; e.g. 1,0")
+        return cls(x / norm, y / norm)
+
+    @property
+    def vector(self) -> np.ndarray:
+        """``(3,)`` float64 ``[x, y, 0]``."""
+        return np.array([self.x, self.y, 0.0])
+
+    @property
+    def angle(self) -> float:
+        """``atan2(y, x)`` (rad): the rotation about z that takes +x to this direction."""
+        return math.atan2(self.y, self.x)
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.x, self.y, 0.0)
+
+
+def push_direction(values) -> tuple[float, float, float]:
+    """``PushDirection.of(values)`` as a tuple ``(x, y, 0)``."""
+    return PushDirection.of(values).as_tuple()
 
 
 def pose_matrix(pose) -> np.ndarray:

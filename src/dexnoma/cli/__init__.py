@@ -15,6 +15,9 @@ from typing import Any
 from dexnoma import __version__
 from dexnoma.errors import DexnomaError
 
+# how every --direction is written (dexnoma.types.PushDirection parses it)
+DIRECTION_FORMAT = "X,Y or X,Y,0: a direction in the table plane (z = 0), normalised"
+
 _COMMAND_MODULES = (
     "dexnoma.cli.objects",
     "dexnoma.cli.synthesize",

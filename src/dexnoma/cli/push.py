@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from dexnoma.cli import print_json
+from dexnoma.cli import DIRECTION_FORMAT, print_json
 
 
 def register(subparsers: Any) -> None:
@@ -31,7 +31,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--direction",
         default="1,0",
-        help="push direction X,Y in the world (table) frame; +x is away from the robot",
+        help="push direction in the world (table) frame, +x away from the robot, "
+        f"{DIRECTION_FORMAT} (default 1,0)",
     )
     p.add_argument(
         "--method",

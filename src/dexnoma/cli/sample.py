@@ -6,7 +6,7 @@ import sys
 import time
 from typing import Any
 
-from dexnoma.cli import print_json
+from dexnoma.cli import DIRECTION_FORMAT, print_json
 
 
 def register(subparsers: Any) -> None:
@@ -17,7 +17,11 @@ def register(subparsers: Any) -> None:
         help="mesh (normalised to the object "
         "frame) or point cloud (.npy/.npz/.ply/.xyz, already in the object frame)",
     )
-    p.add_argument("--direction", default="1,0", help="push direction X,Y in the object frame")
+    p.add_argument(
+        "--direction",
+        default="1,0",
+        help=f"push direction in the object frame, {DIRECTION_FORMAT} (default 1,0)",
+    )
     p.add_argument("--n", type=int, default=200, help="number of poses (default 200)")
     p.add_argument(
         "--model", default=None, help="run folder or model file (default: the shipped small model)"

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from dexnoma.cli import print_json
+from dexnoma.cli import DIRECTION_FORMAT, print_json
 
 
 def register(subparsers: Any) -> None:
@@ -16,7 +16,9 @@ def register(subparsers: Any) -> None:
     p.add_argument("mesh", metavar="MESH", help="object mesh (OBJ/STL/PLY/OFF/GLB), metres")
     p.add_argument("--task", default="push", help="push, pull or grasp (default push)")
     p.add_argument(
-        "--direction", default="1,0", help="push direction X,Y in the object frame (default 1,0)"
+        "--direction",
+        default="1,0",
+        help=f"push direction in the object frame, {DIRECTION_FORMAT} (default 1,0)",
     )
     p.add_argument("--n", type=int, default=256, help="number of poses (default 256)")
     p.add_argument("--iters", type=int, default=2000, help="optimiser steps (default 2000)")

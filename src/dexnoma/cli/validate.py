@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from dexnoma.cli import print_json
+from dexnoma.cli import DIRECTION_FORMAT, print_json
 
 
 def register(subparsers: Any) -> None:
@@ -21,11 +21,21 @@ def register(subparsers: Any) -> None:
     p.add_argument("--augment", action="store_true", help="add 10 Halton perturbations/success")
     p.add_argument("--workers", type=int, default=None, help="threads (default: all CPUs)")
     p.add_argument("--seed", type=int, default=0, help="augmentation seed")
-    p.add_argument("--hand", default="allegro", help="hand the poses must be for")
+    p.add_argument(
+        "--hand", default=None, help="hand the poses must be for (default: the pose file's)"
+    )
+    p.add_argument(
+        "--protocol",
+        choices=("dexnoma", "dexgraspbench"),
+        default="dexnoma",
+        help="grasp test: ours (force + lift) or DexGraspBench's (docs/sim.md)",
+    )
     p.add_argument("--scale", type=float, default=None, help="mesh scale (default: pose file's)")
     p.add_argument("--pose", default=None, help="object resting pose (default: pose file's)")
     p.add_argument(
-        "--direction", default=None, help="override the push direction X,Y (object frame)"
+        "--direction",
+        default=None,
+        help=f"override the pose file's push direction, in the object frame, {DIRECTION_FORMAT}",
     )
     p.add_argument("--timestep", type=float, default=None, help="physics step (s), default 0.004")
     p.add_argument(
@@ -69,21 +79,24 @@ def run(args) -> int:
     # the trial that caused one is failed with the reason (data.warning counters).
     mujoco.set_mju_user_warning(lambda msg: sys.stderr.write(f"mujoco: {msg}\n"))
     pf = load_poses(args.poses)
-    if pf.hand != args.hand:
+    hand_name = pf.hand if args.hand is None else args.hand
+    if pf.hand != hand_name:
         raise DexnomaError(
-            f"{args.poses} holds poses for the {pf.hand!r} hand, not {args.hand!r}; "
-            f"pass --hand {pf.hand} or a pose file for {args.hand}"
+            f"{args.poses} holds poses for the {pf.hand!r} hand, not {hand_name!r}; "
+            f"pass --hand {pf.hand} or a pose file for {hand_name}"
         )
-    hand = load_hand(args.hand)
+    hand = load_hand(hand_name)
     if pf.poses.shape[1] != hand.pose_dim or tuple(pf.joint_names) != tuple(hand.joint_names):
         raise DexnomaError(
             f"{args.poses}: poses are {pf.poses.shape[1]}-D with joints {list(pf.joint_names)[:3]}"
-            f"...; the {args.hand} hand needs {hand.pose_dim}-D poses in its joint order"
+            f"...; the {hand_name} hand needs {hand.pose_dim}-D poses in its joint order"
         )
     if pf.frame != "object":
         raise DexnomaError(f"{args.poses} is in the {pf.frame!r} frame; validate needs 'object'")
     if pf.task not in ("push", "pull", "grasp"):
         raise ConfigError(f"pose file task {pf.task!r} is not push, pull or grasp")
+    if args.protocol != "dexnoma" and pf.task != "grasp":
+        raise ConfigError(f"--protocol {args.protocol} is a grasp test; the pose file is {pf.task}")
     mesh_path = args.object or (pf.object or {}).get("path")
     if mesh_path is None:
         raise MeshError("the pose file names no object; pass --object MESH")
@@ -116,7 +129,8 @@ def run(args) -> int:
         push=push_cfg,
         grasp=grasp_cfg,
         augment=AugmentConfig(seed=args.seed),
-        hand=args.hand,
+        hand=hand_name,
+        grasp_protocol=args.protocol,
     )
     mesh, _ = load_object(mesh_path, scale=scale, pose=pose_mode)
     parts = convex_decomposition(mesh).parts
@@ -131,8 +145,16 @@ def run(args) -> int:
             sys.stderr.write(f"\rvalidate: {done}/{total} trials")
             sys.stderr.flush()
 
+    pregrasp = pf.labels.get("pregrasp") if pf.task == "grasp" else None
     report = validate(
-        sim, pf.poses, u, pf.task, workers=args.workers, augment=args.augment, progress=progress
+        sim,
+        pf.poses,
+        u,
+        pf.task,
+        workers=args.workers,
+        augment=args.augment,
+        progress=progress,
+        pregrasp=pregrasp,
     )
     sys.stderr.write("\n")
     labels = report.labels()
@@ -150,7 +172,7 @@ def run(args) -> int:
             frame="object",
             task=pf.task,
             direction=None if u is None else (u[0], u[1]),
-            hand=args.hand,
+            hand=hand_name,
             joint_names=hand.joint_names,
             object=object_reference(mesh_path),
             config=cfg,
@@ -159,6 +181,8 @@ def run(args) -> int:
     )
     summary = report.summary()
     summary.update(out=str(out), task=pf.task, workers=args.workers or default_workers())
+    if pf.task == "grasp":
+        summary["protocol"] = args.protocol
     if args.render:
         from dexnoma.sim.render import render_push
 

@@ -10,17 +10,25 @@ from dexnoma.cli import print_json
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
-        "view", help="interactive 3D viewer (browser) of objects, poses and datasets"
+        "view",
+        help="interactive 3D viewer (browser) of objects, poses, datasets and push results",
     )
     p.add_argument(
         "path",
         metavar="PATH",
-        help="mesh, pose file (.npz), dataset shard (.npz) or dataset folder",
+        help="mesh, pose file (.npz), dataset shard (.npz), dataset folder, or a push "
+        "result folder from dexnoma push / demo (e.g. dexnoma-demo/push; a multi-step "
+        "result: pick the push with --unit K)",
     )
     p.add_argument(
         "--object", default=None, help="object mesh (default: the one the pose file names)"
     )
-    p.add_argument("--unit", default=None, help="dataset unit: row or unit id (default: first)")
+    p.add_argument(
+        "--unit",
+        default=None,
+        help="dataset unit: row or unit id (default: first); for a multi-step push result, "
+        "the push K",
+    )
     p.add_argument("--index", type=int, default=0, help="pose shown first (default 0)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; next free if busy)")

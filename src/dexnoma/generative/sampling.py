@@ -20,13 +20,14 @@ import torch
 from dexnoma.errors import ConfigError
 from dexnoma.generative.diffusion import DiffusionModel
 from dexnoma.geometry.rotations import normalize_rot6d
+from dexnoma.types import PushDirection
 
 ModelRef = DiffusionModel | str | os.PathLike | None
 
 
 def direction_angle(direction) -> float:
-    """``atan2(y, x)`` of a push direction ``(x, y[, 0])``."""
-    return math.atan2(float(direction[1]), float(direction[0]))
+    """``atan2(y, x)`` of a push direction (``dexnoma.types.PushDirection``)."""
+    return PushDirection.of(direction).angle
 
 
 def rot_z(angle: float) -> np.ndarray:

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from dexnoma.types import pose_matrix, push_direction
+from dexnoma.types import PushDirection, pose_matrix
 
 
 @dataclass(frozen=True)
@@ -59,11 +59,8 @@ class ObjectPlacement:
 
 
 def table_direction(u) -> np.ndarray:
-    """A unit direction ``(3,)`` in the table plane from 2 or 3 values or ``"x,y"``
-    (``dexnoma.types.push_direction``: z must be 0)."""
-    if not isinstance(u, str):
-        u = np.asarray(u, dtype=np.float64).reshape(-1).tolist()
-    return np.asarray(push_direction(u), dtype=np.float64)
+    """A unit direction ``(3,)`` in the table plane (``dexnoma.types.PushDirection``)."""
+    return PushDirection.of(u).vector
 
 
 def world_palm_pose(pose_obj: np.ndarray, placement: ObjectPlacement) -> np.ndarray:

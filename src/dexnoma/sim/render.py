@@ -16,6 +16,7 @@ from dexnoma.errors import ConfigError
 from dexnoma.llvm_order import load_triton_first
 from dexnoma.sim.push import PushConfig, push_trial
 from dexnoma.sim.scene import ROLE_OBJECT, Scene
+from dexnoma.types import PushDirection
 
 
 def open_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
@@ -94,8 +95,7 @@ def render_push(
     config = PushConfig() if config is None else config
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    u = np.array([*np.asarray(u_dir, dtype=float).reshape(-1)[:2], 0.0])
-    u /= np.linalg.norm(u)
+    u = PushDirection.of(u_dir).vector
     renderer = open_renderer(scene.model, width, height)
     frames: list[np.ndarray] = []
     data = scene.make_data()
