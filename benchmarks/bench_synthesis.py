@@ -1,15 +1,28 @@
-"""Synthesis throughput: pose-iterations per second of the annealed optimiser.
+"""Synthesis throughput: pose-iterations per second of the whole energy and the optimiser.
 
-    python benchmarks/bench_synthesis.py [--batch 256] [--iters 60] [--threads 2] [--profile]
+    python benchmarks/bench_synthesis.py [--hand allegro|leap|shadow] [--batch 500]
+        [--iters 20] [--threads 2] [--mesh PATH] [--compile] [--no-optimizer]
 
-Runs the full push energy (all terms, float32, CPU) on a procedural bottle and prints
-pose-iterations/s and the projected time for the issue's goal, 500 poses × 2000 steps.
-``--profile`` adds the time of each energy component (forward + backward).
+Builds the push energy (all terms, float32, CPU) of one hand against an object (a
+procedural bottle, or ``--mesh``, e.g. a scan from the shared object folder) and prints:
+
+- the whole energy, forward + backward, at ``--batch`` fixed push-init poses (median of
+  ``--repeats`` calls): pose-iterations/s and ms/call;
+- the profile split of that call: the SDF read of the hand-in-object term, the
+  object-in-hand term, and the rest (FK, contacts, self-penetration, ...), each measured
+  as the time of a call with the part minus the time of the same call without it;
+- the annealed optimiser for ``--iters`` steps at the same batch (pose-iterations/s);
+- with ``--compile``, the same energy under ``torch.compile`` beside the eager one.
+
+It prints the torch thread count and ``os.getloadavg()`` with every figure: the machine
+is shared, so a figure means little without the load it was taken under.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import time
 
 import numpy as np
@@ -18,94 +31,127 @@ import torch
 from dexnoma.hand import load_hand
 from dexnoma.objects.normalize import normalize_mesh
 from dexnoma.objects.procedural import make_object
-from dexnoma.synthesis.energy import Energy, sdf_with_normals
+from dexnoma.synthesis.energy import Energy
 from dexnoma.synthesis.init import push_init
 from dexnoma.synthesis.optimizer import OptimizerConfig, optimize
 from dexnoma.synthesis.run import object_geometry
 
 
-def _timed(fn, repeats: int = 5) -> float:
+def _median_time(fn, repeats: int) -> float:
     fn()
-    t0 = time.perf_counter()
+    times = []
     for _ in range(repeats):
+        t0 = time.perf_counter()
         fn()
-    return (time.perf_counter() - t0) / repeats
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _load() -> str:
+    return "load " + "/".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _mesh(path):
+    if path:
+        from dexnoma.objects.load import load_object
+
+        return load_object(path)[0]
+    return normalize_mesh(make_object("bottle", np.random.default_rng(6)), pose="auto").mesh
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--batch", type=int, default=256)
-    ap.add_argument("--iters", type=int, default=60)
+    ap.add_argument("--hand", default="allegro", choices=("allegro", "leap", "shadow"))
+    ap.add_argument("--batch", type=int, default=500)
+    ap.add_argument("--iters", type=int, default=20)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--mesh", default=None, help="object mesh (default: a procedural bottle)")
+    ap.add_argument("--compile", action="store_true", help="also time torch.compile(energy)")
+    ap.add_argument("--no-optimizer", action="store_true", help="skip the optimiser run")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    mesh = normalize_mesh(make_object("bottle", np.random.default_rng(6)), pose="auto").mesh
-    hand = load_hand("allegro", dtype=torch.float32)
+    mesh = _mesh(args.mesh)
+    t0 = time.perf_counter()
     geometry = object_geometry(mesh, torch.float32, "cpu")
+    setup = time.perf_counter() - t0
+    hand = load_hand(args.hand, dtype=torch.float32)
     u = torch.tensor([1.0, 0.0, 0.0])
     energy = Energy(hand, geometry, u)
     gen = torch.Generator().manual_seed(0)
     pose = push_init(hand, geometry.surface_points, u, args.batch, gen)
-    cfg = OptimizerConfig(iterations=args.iters)
-    optimize(energy, pose, len(energy.candidates), OptimizerConfig(iterations=3), gen)  # warm-up
-    res = optimize(energy, pose, len(energy.candidates), cfg, gen)
-    rate = args.batch * args.iters / res.seconds
-    print(
-        f"batch {args.batch}, {args.iters} iterations, {args.threads} threads: "
-        f"{res.seconds:.2f} s, {rate:,.0f} pose-iterations/s, "
-        f"{res.seconds / args.iters * 1e3:.1f} ms/iteration"
-    )
-    print(
-        f"projected 500 poses x 2000 iterations: {500 * 2000 / rate / 60:.1f} min (goal <= 5 min)"
-    )
-    if not args.profile:
-        return
-    p = pose.detach().requires_grad_(True)
     idx = torch.randint(0, len(energy.candidates), (args.batch, 4), generator=gen)
+    p = pose.detach().requires_grad_(True)
+    print(
+        f"torch {torch.__version__}, {args.threads} threads, hand {args.hand}, batch "
+        f"{args.batch}, object {len(mesh.faces)} faces, geometry setup {setup:.2f} s"
+        " (SDF grid, cache allowed; surface samples)"
+    )
 
-    def full():
-        e, _ = energy(p, idx)
+    def full(fn=energy):
+        e, _ = fn(p, idx)
         torch.autograd.grad(e.sum(), p)
 
-    def fk():
-        rot, pos = hand.forward_kinematics(p)
+    t_full = _median_time(full, args.repeats)
+    print(
+        f"energy fwd+bwd: {t_full * 1e3:.1f} ms/call, "
+        f"{args.batch / t_full:,.0f} pose-iterations/s ({_load()})"
+    )
+    for name, with_part, without in _parts(energy, hand, geometry, p):
+        t = _median_time(with_part, args.repeats) - _median_time(without, args.repeats)
+        print(f"  {name:28s} {t * 1e3:7.1f} ms")
+        t_full -= t
+    print(f"  {'rest':28s} {t_full * 1e3:7.1f} ms")
+    if args.compile:
+        compiled = torch.compile(energy)
+        t_c = _median_time(lambda: full(compiled), args.repeats)
+        print(
+            f"torch.compile energy fwd+bwd: {t_c * 1e3:.1f} ms/call, "
+            f"{args.batch / t_c:,.0f} pose-iterations/s ({_load()})"
+        )
+    if args.no_optimizer:
+        return
+    optimize(energy, pose, len(energy.candidates), OptimizerConfig(iterations=2), gen)
+    res = optimize(
+        energy, pose, len(energy.candidates), OptimizerConfig(iterations=args.iters), gen
+    )
+    rate = args.batch * args.iters / res.seconds
+    print(
+        f"optimiser, {args.iters} iterations: {res.seconds:.2f} s, {rate:,.0f} "
+        f"pose-iterations/s; 500 x 2000 would take {500 * 2000 / rate / 60:.1f} min ({_load()})"
+    )
+
+
+def _parts(energy: Energy, hand, geometry, p):
+    """``(name, call with the part, the same call without it)`` per profiled part."""
+
+    def frames():
+        return hand.forward_kinematics(p)
+
+    def hand_points(rot, pos):
+        return hand.points_to_frame(rot, pos, energy.hand_points.link, energy.hand_points.points)
+
+    def sdf_with():
+        hp = hand_points(*frames())
+        torch.autograd.grad(geometry.sdf(hp).sum(), p)
+
+    def sdf_without():
+        hp = hand_points(*frames())
+        torch.autograd.grad(hp.sum(), p)
+
+    def oih_with():
+        rot, pos = frames()
+        depth = hand.penetration_depth(p, energy.object_points, rot, pos)
+        torch.autograd.grad(depth.sum() + rot.sum() + pos.sum(), p)
+
+    def oih_without():
+        rot, pos = frames()
         torch.autograd.grad(rot.sum() + pos.sum(), p)
 
-    def object_in_hand():
-        rot, pos = hand.forward_kinematics(p)
-        torch.autograd.grad(
-            hand.penetration_depth(p, energy.object_points, rot, pos).sum() + pos.sum(), p
-        )
-
-    def hand_in_object():
-        rot, pos = hand.forward_kinematics(p)
-        pts = hand.points_to_frame(rot, pos, energy.hand_points.link, energy.hand_points.points)
-        torch.autograd.grad(geometry.sdf(pts).sum(), p)
-
-    def contacts():
-        rot, pos = hand.forward_kinematics(p)
-        b = torch.arange(args.batch)[:, None]
-        link = energy.candidates.link[idx]
-        x = (rot[b, link] @ energy.candidates.points[idx][..., None]).squeeze(-1) + pos[b, link]
-        d, n = sdf_with_normals(geometry.sdf, x)
-        torch.autograd.grad(d.sum() + n.sum(), p)
-
-    def self_pen():
-        rot, pos = hand.forward_kinematics(p)
-        kp = energy.keypoints
-        c = hand.points_to_frame(rot, pos, kp.link, kp.centers)
-        torch.autograd.grad(c.sum(), p)
-
-    for name, fn in (
-        ("energy + gradient", full),
-        ("FK", fk),
-        ("object-in-hand", object_in_hand),
-        ("hand-in-object (SDF)", hand_in_object),
-        ("contacts + normals", contacts),
-        ("self-penetration keypoints", self_pen),
-    ):
-        print(f"  {name:28s} {_timed(fn) * 1e3:7.1f} ms")
+    return [
+        ("SDF hand-in-object", sdf_with, sdf_without),
+        ("object-in-hand", oih_with, oih_without),
+    ]
 
 
 if __name__ == "__main__":

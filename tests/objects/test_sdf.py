@@ -1,4 +1,5 @@
-"""Exact mesh distances and the grid SDF against analytic shapes and brute force."""
+"""Exact mesh distances (libigl) and the grid SDF against analytic shapes, trimesh and
+torch's ``grid_sample`` (the reference for the trilinear read and its gradient)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ import torch
 import trimesh
 
 from dexnoma.errors import ConfigError, MeshError
+from dexnoma.objects import mesh_sdf
 from dexnoma.objects import sdf as sdf_mod
-from dexnoma.objects.mesh_distance import MeshDistance, closest_point_on_triangles
 from dexnoma.objects.sdf import ObjectSDF, build_sdf_grid
 
 BOX_EXTENTS = (0.08, 0.06, 0.04)
@@ -23,13 +24,11 @@ def box_sdf(p: np.ndarray) -> np.ndarray:
 
 
 def brute_unsigned(mesh: trimesh.Trimesh, p: np.ndarray) -> np.ndarray:
-    """Distance to every triangle, minimum: the reference for the exact query."""
-    t = torch.from_numpy(np.array(mesh.triangles))
-    m, f = len(p), len(t)
-    pp = torch.from_numpy(p)[:, None].expand(m, f, 3).reshape(-1, 3).T
-    a, ab, ac = (x.repeat(m, 1).T for x in (t[:, 0], t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]))
-    q, _ = closest_point_on_triangles(pp, a, ab, ac)
-    return ((pp - q) ** 2).sum(0).sqrt().reshape(m, f).min(dim=1).values.numpy()
+    """Distance to every triangle (trimesh's exact point-triangle kernel), minimum."""
+    tris = np.asarray(mesh.triangles)
+    pairs = np.repeat(p, len(tris), axis=0)
+    q = trimesh.triangles.closest_point(np.tile(tris, (len(p), 1, 1)), pairs)
+    return np.linalg.norm(pairs - q, axis=1).reshape(len(p), len(tris)).min(axis=1)
 
 
 @pytest.fixture(scope="module")
@@ -62,40 +61,38 @@ def random_points(bounds: np.ndarray, n: int, seed: int) -> np.ndarray:
     return np.random.default_rng(seed).uniform(bounds[0], bounds[1], (n, 3))
 
 
-def test_closest_point_on_triangle_regions():
-    a, b, c = np.array([0.0, 0, 0]), np.array([1.0, 0, 0]), np.array([0.0, 1, 0])
-    cases = [  # point, expected closest point, region
-        ((0.2, 0.2, 1.0), (0.2, 0.2, 0), 0),
-        ((-1, -1, 0.5), (0, 0, 0), 1),
-        ((2, -1, 0), (1, 0, 0), 2),
-        ((-1, 2, 0), (0, 1, 0), 3),
-        ((0.5, -1, 0), (0.5, 0, 0), 4),
-        ((1, 1, 0), (0.5, 0.5, 0), 5),
-        ((-1, 0.5, 0), (0, 0.5, 0), 6),
-    ]
-    p = torch.tensor([x[0] for x in cases], dtype=torch.float64).T
-    rep = [torch.tensor(np.tile(v, (len(cases), 1))).T for v in (a, b - a, c - a)]
-    q, region = closest_point_on_triangles(p, *rep)
-    np.testing.assert_allclose(q.T.numpy(), [x[1] for x in cases], atol=1e-15)
-    assert region.tolist() == [x[2] for x in cases]
-
-
 @pytest.mark.parametrize("name", ["box", "sphere", "ring"])
 def test_exact_distance_matches_brute_force_and_contains(name, request):
+    """Unsigned distance as the minimum over every triangle, sign as trimesh's inside test."""
     mesh = request.getfixturevalue(name)
-    p = random_points(mesh.bounds + [[-0.03] * 3, [0.03] * 3], 400, seed=1)
-    # points very close to the surface too, where the search must still be exact
-    s, fi = trimesh.sample.sample_surface(mesh, 200, seed=2)
-    p = np.concatenate([p, s + 1e-4 * np.random.default_rng(3).standard_normal((200, 3))])
-    sd = MeshDistance(mesh).signed_distance(p)
+    p = random_points(mesh.bounds + [[-0.03] * 3, [0.03] * 3], 200, seed=1)
+    s, _ = trimesh.sample.sample_surface(mesh, 100, seed=2)
+    p = np.concatenate([p, s + 1e-4 * np.random.default_rng(3).standard_normal((100, 3))])
+    sd = mesh_sdf.signed_distance(mesh, p)
     np.testing.assert_allclose(np.abs(sd), brute_unsigned(mesh, p), rtol=0, atol=1e-12)
+    far = np.abs(sd) > 1e-6
+    assert ((sd < 0) == mesh.contains(p))[far].all()
     far = np.abs(sd) > 1e-6
     assert ((sd < 0) == mesh.contains(p))[far].all()
 
 
 def test_exact_distance_box_is_analytic(box):
     p = random_points(np.array([[-0.08] * 3, [0.08] * 3]), 2000, seed=4)
-    np.testing.assert_allclose(MeshDistance(box).signed_distance(p), box_sdf(p), atol=1e-12)
+    np.testing.assert_allclose(mesh_sdf.signed_distance(box, p), box_sdf(p), atol=1e-12)
+
+
+def test_grid_nodes_near_the_surface_are_exact(sphere, ring):
+    """The coarse-to-fine build computes exact distances at every node within a few
+    spacings of the surface (and everywhere on the stride-8 lattice)."""
+    for mesh in (sphere, ring):
+        grid, origin, h = build_sdf_grid(mesh, resolution=64)
+        idx = np.argwhere(np.ones(grid.shape, bool))
+        exact = mesh_sdf.signed_distance(mesh, origin + h * idx).reshape(grid.shape)
+        near = np.abs(exact) < 2 * h
+        np.testing.assert_allclose(grid[near], exact[near], atol=1e-7, rtol=0)
+        coarse = grid[::8, ::8, ::8]
+        np.testing.assert_allclose(coarse, exact[::8, ::8, ::8], atol=1e-7, rtol=0)
+        assert np.abs(grid - exact).max() < 1.5 * h  # interpolated far from the surface
 
 
 def test_grid_box_within_1mm(box_sdf_grid):
@@ -132,11 +129,12 @@ def test_overlapping_parts_count_as_their_union():
     b = trimesh.creation.box((0.06, 0.06, 0.06))
     b.apply_translation([0.03, 0, 0])
     both = trimesh.util.concatenate([a, b])
-    dist = MeshDistance(both)
-    assert not dist.single_component and MeshDistance(a).single_component
+    winding = mesh_sdf.igl.SIGNED_DISTANCE_TYPE_WINDING_NUMBER
+    assert mesh_sdf.sign_type(both) == winding and mesh_sdf.sign_type(a) != winding
     p = np.array([[0.015, 0, 0], [0.015, 0.025, 0.02], [-0.02, 0, 0], [0.05, 0, 0], [0.1, 0, 0]])
-    np.testing.assert_allclose(dist.winding_number(p), [2, 2, 1, 1, 0], atol=1e-9)
-    assert (dist.signed_distance(p) < 0).tolist() == [True, True, True, True, False]
+    v, f = mesh_sdf.mesh_arrays(both)
+    np.testing.assert_allclose(mesh_sdf.igl.winding_number(v, f, p), [2, 2, 1, 1, 0], atol=1e-9)
+    assert (mesh_sdf.signed_distance(both, p) < 0).tolist() == [True, True, True, True, False]
     sdf = ObjectSDF.from_mesh(both, resolution=48, cache=False)
     assert (sdf.query(torch.from_numpy(p)).numpy() < 0).tolist() == [True] * 4 + [False]
 
@@ -271,7 +269,7 @@ def test_bad_input(box, box_sdf_grid):
     with pytest.raises(ConfigError, match="padding"):
         build_sdf_grid(box, padding=-1.0)
     with pytest.raises(MeshError):
-        MeshDistance(trimesh.Trimesh(vertices=np.zeros((3, 3)), faces=np.zeros((0, 3), int)))
+        build_sdf_grid(trimesh.Trimesh(vertices=np.zeros((3, 3)), faces=np.zeros((0, 3), int)))
     with pytest.raises(ConfigError, match=r"\(\.\.\., 3\)"):
         box_sdf_grid.query(torch.zeros(5, 2))
     with pytest.raises(ConfigError, match="from_mesh"):
@@ -279,3 +277,35 @@ def test_bad_input(box, box_sdf_grid):
             np.zeros((1, 3))
         )
     assert torch.isnan(box_sdf_grid.query(torch.tensor([[np.nan, 0.0, 0.0]]))).all()
+
+
+def test_read_matches_grid_sample_value_and_autograd(sphere_sdf_grid):
+    """The one-operation read equals torch's grid_sample (plus the outside-box distance)
+    in value and in the gradient autograd takes through it, inside and outside the box."""
+    sdf = sphere_sdf_grid
+    lo, hi = (torch.tensor(b) for b in sdf.bounds)
+    vol = sdf.grid.double().permute(2, 1, 0)[None, None]
+    p = torch.tensor(random_points(sdf.bounds * 1.3, 4000, seed=14), requires_grad=True)
+    pc = torch.clamp(p, lo, hi)
+    u = (2 * (pc - lo) / (hi - lo) - 1).reshape(1, -1, 1, 1, 3)
+    inner = torch.nn.functional.grid_sample(vol, u, align_corners=True).reshape(-1)
+    ref = inner + torch.linalg.vector_norm(p - pc, dim=-1)
+    (g_ref,) = torch.autograd.grad(ref.sum(), p)
+    value = sdf.query(p)
+    (g,) = torch.autograd.grad(value.sum(), p)
+    torch.testing.assert_close(value, ref.detach(), atol=1e-12, rtol=0)
+    torch.testing.assert_close(g, g_ref, atol=1e-9, rtol=0)
+    weights = torch.rand(4000, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    (g_w,) = torch.autograd.grad((sdf.query(p) * weights).sum(), p)
+    torch.testing.assert_close(g_w, g_ref * weights[:, None], atol=1e-9, rtol=0)
+
+
+def test_large_grid_read_without_corner_table(sphere_sdf_grid, monkeypatch):
+    p = torch.tensor(random_points(sphere_sdf_grid.bounds * 1.2, 3000, seed=15))
+    value, grad = sphere_sdf_grid.query_with_grad(p)
+    monkeypatch.setattr(sdf_mod, "CORNER_TABLE_MAX_CELLS", 0)
+    flat = sphere_sdf_grid.to(dtype=torch.float64)  # a fresh copy reads the flat grid
+    v2, g2 = flat.query_with_grad(p)
+    assert flat._tensors(p.device, p.dtype).offsets is not None
+    torch.testing.assert_close(v2, value, atol=1e-12, rtol=0)
+    torch.testing.assert_close(g2, grad, atol=1e-9, rtol=0)

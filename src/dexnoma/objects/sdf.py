@@ -1,25 +1,24 @@
-"""Signed distance field of an object: a grid read by differentiable trilinear interpolation.
+"""Signed distance field of an object: a grid read by trilinear interpolation.
 
 Sign convention: **positive outside the object, negative inside, zero on the surface**;
 distances in metres, in the object frame. The gradient of the field is the outward unit
 normal near the surface.
 
 :class:`ObjectSDF` samples the signed distance on a regular grid over the padded bounding
-box and reads it by trilinear interpolation in torch (any device, float32 or float64,
-differentiable w.r.t. the points). Outside the grid box the value is the distance to the
-box plus the value at the clamped point: continuous, positive, growing like the distance.
-:meth:`ObjectSDF.exact` gives exact (non-grid) signed distances, in numpy, for near-surface
-refinement and validation (:mod:`dexnoma.objects.mesh_distance`).
+box (:func:`dexnoma.objects.mesh_sdf.build_sdf_grid`, exact distances from libigl) and
+reads it by trilinear interpolation in torch (any device, float32 or float64). A read is
+one operation that returns the value and its analytic gradient together
+(:class:`TrilinearSDF`, a ``torch.autograd.Function``): the backward pass is one multiply,
+not autograd through an interpolation kernel. Outside the grid box the value is the
+distance to the box plus the value at the clamped point: continuous, positive, growing like
+the distance. :meth:`ObjectSDF.exact` gives exact (non-grid) signed distances, in numpy,
+for refinement and validation.
 
 Grid: isotropic spacing ``h = longest padded side / (resolution - 1)``; defaults
 ``resolution=96``, ``padding=0.02`` m, so ``h`` is 0.7 mm for a 3 cm object, 1.5 mm for a
-10 cm one and 3.6 mm for 30 cm. Nodes within ``2 h`` of the surface hold exact distances;
-farther ones the exact distance to the best triangle of a coarse-to-fine search (exact
-except near medial surfaces, within 0.25 mm there in our tests). Node signs come from ray
-winding numbers along x, y and z (majority vote), so touching or overlapping parts count
-as their union. Grids are cached on disk as ``.npz`` keyed by a hash of the mesh and the
-grid parameters, in ``$DEXNOMA_CACHE_DIR/sdf`` (default ``~/.cache/dexnoma/sdf``).
-See ``docs/geometry.md`` for measured accuracy and speed.
+10 cm one and 3.6 mm for 30 cm. Grids are cached on disk as ``.npz`` keyed by a hash of
+the mesh and the grid parameters, in ``$DEXNOMA_CACHE_DIR/sdf`` (default
+``~/.cache/dexnoma/sdf``). See ``docs/geometry.md`` for measured accuracy and speed.
 """
 
 from __future__ import annotations
@@ -31,16 +30,17 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 import trimesh
 from torch import Tensor
 
 from dexnoma.atomic import atomic_savez
 from dexnoma.errors import ConfigError
-from dexnoma.objects.mesh_distance import MeshDistance, inside_by_rays
+from dexnoma.objects import mesh_sdf
+from dexnoma.objects.mesh_sdf import build_sdf_grid
 
-SDF_FORMAT_VERSION = 1
-_CORNERS = [(i, j, k) for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+SDF_FORMAT_VERSION = 2
+CORNER_TABLE_MAX_CELLS = 1 << 22
+"""Grids with at most this many cells read their 8 corners from one ``(cells, 8)`` table."""
 
 
 def default_cache_dir() -> Path:
@@ -56,75 +56,6 @@ def mesh_key(mesh: trimesh.Trimesh, resolution: int, padding: float) -> str:
     h.update(np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes())
     h.update(f"v{SDF_FORMAT_VERSION} r{resolution} p{float(padding)!r}".encode())
     return h.hexdigest()[:32]
-
-
-def _nodes(origin: np.ndarray, spacing: float, index: list[np.ndarray]) -> np.ndarray:
-    axes = [origin[i] + spacing * index[i] for i in range(3)]
-    return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
-
-
-def _coarse_to_fine(dist: MeshDistance, origin: np.ndarray, spacing: float, shape) -> np.ndarray:
-    """Unsigned distance ``(nx * ny * nz,)`` of every node to the best triangle of a
-    coarse-to-fine search: KD-tree candidates on a coarse lattice (stride 2^k, about 16k
-    nodes), then at each finer level the closest triangles of the 8 enclosing coarser nodes
-    followed by a closest-feature walk. An upper bound of the distance, exact except near
-    medial surfaces (where the candidates are all nearly as close)."""
-    stride = 1 << max(0, int(np.ceil(np.log2(max(shape) / 24))))
-    best = np.zeros(shape, dtype=np.int64)
-    prev = None
-    while True:
-        index = [np.unique(np.r_[np.arange(0, n, stride), n - 1]) for n in shape]
-        pts = _nodes(origin, spacing, index).reshape(-1, 3)
-        if prev is None:
-            d, face, _, _ = dist.nearest_upper(pts)
-        else:
-            corners = []
-            for ax in range(3):
-                j = np.searchsorted(prev[ax], index[ax], side="right") - 1
-                lo = prev[ax][j]
-                hi = prev[ax][np.minimum(j + 1, len(prev[ax]) - 1)]
-                corners.append((lo, np.where(lo == index[ax], lo, hi)))
-            cand = np.stack(
-                [best[np.ix_(corners[0][a], corners[1][b], corners[2][c])].ravel()
-                 for a, b, c in _CORNERS],
-                axis=1,
-            )  # fmt: skip
-            same = (cand == cand[:, :1]).all(axis=1)  # one candidate: take it as it is
-            d, face = np.empty(len(pts)), cand[:, 0].copy()
-            d[same] = dist.best_of(pts[same], cand[same, :1])[0]
-            mixed = np.flatnonzero(~same)
-            found = dist.descend(pts[mixed], dist.best_of(pts[mixed], cand[mixed]))
-            d[mixed], face[mixed] = found[0], found[1]
-        best[np.ix_(*index)] = face.reshape([len(i) for i in index])
-        if stride == 1:
-            return d
-        prev, stride = index, stride // 2
-
-
-def build_sdf_grid(mesh: trimesh.Trimesh, resolution: int = 96, padding: float = 0.02):
-    """Signed distances on the padded bounding box of ``mesh``.
-
-    Returns ``(grid (nx, ny, nz) float32, origin (3,) float64, spacing float)``; node
-    ``(i, j, k)`` lies at ``origin + spacing * (i, j, k)``; ``max(nx, ny, nz) = resolution``.
-    """
-    if isinstance(resolution, bool) or not isinstance(resolution, int | np.integer):
-        raise ConfigError(f"SDF resolution {resolution!r} must be an integer in 8..512")
-    if not 8 <= resolution <= 512:
-        raise ConfigError(f"SDF resolution {resolution} must be in 8..512 (default 96)")
-    if not (np.isfinite(padding) and padding > 0):
-        raise ConfigError(f"SDF padding {padding!r} m must be positive (default 0.02)")
-    dist = MeshDistance(mesh)
-    lo, hi = dist.vertices.min(axis=0) - padding, dist.vertices.max(axis=0) + padding
-    spacing = float((hi - lo).max() / (resolution - 1))
-    shape = tuple(int(s) for s in np.ceil((hi - lo) / spacing - 1e-9).astype(int) + 1)
-    origin = (lo + hi) / 2 - spacing * (np.array(shape) - 1) / 2
-    d = _coarse_to_fine(dist, origin, spacing, shape)
-    band = np.flatnonzero(d < 2 * spacing)
-    nodes = _nodes(origin, spacing, [np.arange(n) for n in shape]).reshape(-1, 3)
-    d[band] = dist.closest(nodes[band], upper=d[band])[0]
-    votes = sum(inside_by_rays(dist.tris, origin, spacing, shape, ax) for ax in range(3))
-    grid = np.where(votes.reshape(-1) >= 2, -d, d).reshape(shape)
-    return grid.astype(np.float32), origin, spacing
 
 
 class ObjectSDF:
@@ -148,8 +79,7 @@ class ObjectSDF:
         self._origin = np.asarray(origin, dtype=np.float64).reshape(3)
         self.spacing = float(spacing)
         self.mesh = mesh
-        self._exact: MeshDistance | None = None
-        self._copies: dict[tuple[torch.device, torch.dtype], tuple[Tensor, ...]] = {}
+        self._copies: dict[tuple[torch.device, torch.dtype], _GridTensors] = {}
 
     @classmethod
     def from_mesh(
@@ -230,44 +160,36 @@ class ObjectSDF:
         return self._grid.dtype
 
     def to(self, device=None, dtype: torch.dtype | None = None) -> ObjectSDF:
-        """A copy on ``device`` / in ``dtype`` (sharing the mesh and exact-distance data)."""
-        out = ObjectSDF(self._grid.to(device=device, dtype=dtype), self._origin, self.spacing)
-        out.mesh, out._exact = self.mesh, self._exact
-        return out
+        """A copy on ``device`` / in ``dtype`` (sharing the mesh)."""
+        return ObjectSDF(
+            self._grid.to(device=device, dtype=dtype), self._origin, self.spacing, self.mesh
+        )
 
     # -- queries --------------------------------------------------------------------------
-    def _tensors(self, device: torch.device, dtype: torch.dtype) -> tuple[Tensor, ...]:
-        """``(volume (1, 1, nz, ny, nx), lo (3,), hi (3,), scale (3,), shift (3,))`` on
-        ``device`` in ``dtype``; ``scale * p + shift`` maps the box to ``[-1, 1]^3``."""
+    def _tensors(self, device: torch.device, dtype: torch.dtype) -> _GridTensors:
+        """The grid's read-side tensors on ``device`` in ``dtype`` (made once, kept)."""
         key = (device, dtype)
         if key not in self._copies:
-            vol = self._grid.to(device=device, dtype=dtype).permute(2, 1, 0).contiguous()
-            lo = torch.as_tensor(self._origin, dtype=dtype, device=device)
-            hi = lo + self.spacing * (torch.tensor(self.shape, device=device) - 1).to(dtype)
-            scale = 2 / (hi - lo)
-            self._copies[key] = (vol[None, None], lo, hi, scale, -1 - lo * scale)
+            self._copies[key] = _GridTensors.make(self, device, dtype)
         return self._copies[key]
 
     def query(self, points: Tensor) -> Tensor:
         """Signed distance ``(...)`` at points ``(..., 3)`` (m, object frame), differentiable
-        w.r.t. ``points`` (first order; trilinear via ``grid_sample``)."""
+        w.r.t. ``points`` (first order: the analytic gradient of the trilinear read)."""
         if not (points.is_floating_point() and points.shape[-1:] == (3,)):
             raise ConfigError(f"SDF points must be a float tensor (..., 3); got {points.shape}")
-        vol, lo, hi, scale, shift = self._tensors(points.device, points.dtype)
-        pc = torch.clamp(points, lo, hi)
-        u = torch.addcmul(shift, pc, scale)  # x indexes the last volume axis
-        inner = F.grid_sample(vol, u.reshape(1, -1, 1, 1, 3), align_corners=True)
-        # outside the box: plus the distance to it (its gradient at 0 is 0; NaN stays NaN)
-        return inner.reshape(points.shape[:-1]) + torch.linalg.vector_norm(points - pc, dim=-1)
+        grid = self._tensors(points.device, points.dtype)
+        if torch.is_grad_enabled() and points.requires_grad:
+            return TrilinearSDF.apply(points, grid)
+        return grid.read(points, with_grad=False)[0]
 
     def query_with_grad(self, points: Tensor) -> tuple[Tensor, Tensor]:
         """Signed distance ``(...)`` and its gradient ``(..., 3)`` w.r.t. the points, both
         detached (for optimisers that apply the chain rule themselves)."""
-        with torch.enable_grad():
-            p = points.detach().requires_grad_(True)
-            value = self.query(p)
-            (grad,) = torch.autograd.grad(value.sum(), p)
-        return value.detach(), grad
+        if not (points.is_floating_point() and points.shape[-1:] == (3,)):
+            raise ConfigError(f"SDF points must be a float tensor (..., 3); got {points.shape}")
+        with torch.no_grad():
+            return self._tensors(points.device, points.dtype).read(points.detach())
 
     def normals(self, points: Tensor) -> Tensor:
         """Unit gradient ``(..., 3)`` of the field: the outward normal near the surface."""
@@ -275,11 +197,100 @@ class ObjectSDF:
         return grad / grad.norm(dim=-1, keepdim=True).clamp_min(1e-12)
 
     def exact(self, points) -> np.ndarray:
-        """Exact signed distance ``(...)`` (float64 numpy, not differentiable) from the mesh."""
+        """Exact signed distance ``(...)`` (float64 numpy, not differentiable) from the mesh
+        (libigl, :func:`dexnoma.objects.mesh_sdf.signed_distance`)."""
         if self.mesh is None:
             raise ConfigError("this SDF has no mesh; build it with ObjectSDF.from_mesh(mesh)")
-        if self._exact is None:
-            self._exact = MeshDistance(self.mesh)
         if isinstance(points, Tensor):
             points = points.detach().cpu().numpy()
-        return self._exact.signed_distance(np.asarray(points, dtype=np.float64))
+        pts = np.asarray(points, dtype=np.float64)
+        return mesh_sdf.signed_distance(self.mesh, pts.reshape(-1, 3)).reshape(pts.shape[:-1])
+
+
+class _GridTensors:
+    """A grid laid out for reading on one device and dtype.
+
+    ``corners``: ``(cells, 8)`` corner values per cell (corner ``(a, b, c)`` at column
+    ``4a + 2b + c``) when the grid has at most :data:`CORNER_TABLE_MAX_CELLS` cells, else the
+    flat node values with ``offsets (8,)``; ``strides (3,)`` turn a cell index into a row.
+    """
+
+    def __init__(self, corners, offsets, strides, lo, spacing, upper, cell_max):
+        self.corners, self.offsets, self.strides = corners, offsets, strides
+        self.lo, self.spacing, self.upper, self.cell_max = lo, spacing, upper, cell_max
+
+    @classmethod
+    def make(cls, sdf: ObjectSDF, device: torch.device, dtype: torch.dtype) -> _GridTensors:
+        g = sdf.grid.to(device=device, dtype=dtype)
+        nx, ny, nz = g.shape
+        if (nx - 1) * (ny - 1) * (nz - 1) <= CORNER_TABLE_MAX_CELLS:
+            cells = g.unfold(0, 2, 1).unfold(1, 2, 1).unfold(2, 2, 1)  # (cx, cy, cz, 2, 2, 2)
+            corners, offsets = cells.reshape(-1, 8).contiguous(), None
+            strides = [(ny - 1) * (nz - 1), nz - 1, 1]
+        else:
+            corners = g.reshape(-1)
+            strides = [ny * nz, nz, 1]
+            offsets = torch.tensor(
+                [a * strides[0] + b * nz + c for a in (0, 1) for b in (0, 1) for c in (0, 1)],
+                device=device,
+            )
+        n = torch.tensor(g.shape, dtype=dtype, device=device)
+        return cls(
+            corners,
+            offsets,
+            torch.tensor(strides, device=device),
+            torch.as_tensor(sdf._origin, dtype=dtype, device=device),
+            sdf.spacing,
+            n - 1,
+            n - 2,
+        )
+
+    def read(self, points: Tensor, with_grad: bool = True) -> tuple[Tensor, Tensor | None]:
+        """Value ``(...)`` and gradient ``(..., 3)`` (or ``None``) at points ``(..., 3)``."""
+        p = points.reshape(-1, 3)
+        u = (p - self.lo) / self.spacing  # grid units
+        uc = torch.minimum(torch.maximum(u, torch.zeros_like(self.upper)), self.upper)
+        cell = torch.minimum(uc.floor(), self.cell_max)
+        t = uc - cell  # (N, 3) in [0, 1]; NaN stays NaN
+        row = (torch.nan_to_num(cell).long() * self.strides).sum(-1)
+        if self.offsets is None:
+            c = self.corners.index_select(0, row)
+        else:
+            c = self.corners[row[:, None] + self.offsets]
+        c = c.view(-1, 2, 2, 2)  # [x][y][z]
+        tx, ty, tz = t[:, 0], t[:, 1], t[:, 2]
+        dz = c[..., 1] - c[..., 0]  # (N, 2, 2)
+        e = c[..., 0] + tz[:, None, None] * dz  # interpolated along z
+        dy = e[..., 1] - e[..., 0]  # (N, 2)
+        f = e[..., 0] + ty[:, None] * dy  # and along y
+        dx = f[:, 1] - f[:, 0]
+        value = f[:, 0] + tx * dx
+        r = (u - uc) * self.spacing  # outside the box: offset from the clamped point
+        dist = torch.linalg.vector_norm(r, dim=-1)
+        value = (value + dist).reshape(points.shape[:-1])
+        if not with_grad:
+            return value, None
+        gz = dz[..., 0] + ty[:, None] * (dz[..., 1] - dz[..., 0])
+        grad = torch.stack(
+            [dx, dy[:, 0] + tx * (dy[:, 1] - dy[:, 0]), gz[:, 0] + tx * (gz[:, 1] - gz[:, 0])], -1
+        )
+        grad = torch.where(u == uc, grad / self.spacing, 0.0)  # clamped axes: no gradient
+        grad = grad + r / dist.clamp_min(torch.finfo(r.dtype).tiny)[:, None]
+        return value, grad.reshape(points.shape)
+
+
+class TrilinearSDF(torch.autograd.Function):
+    """``value = trilinear(grid, points)`` with the analytic gradient saved by the forward
+    pass; the backward pass is ``grad_out · ∇value`` (first order only)."""
+
+    @staticmethod
+    def forward(ctx, points: Tensor, grid: _GridTensors) -> Tensor:
+        value, grad = grid.read(points)
+        ctx.save_for_backward(grad)
+        return value
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad_out: Tensor):
+        (grad,) = ctx.saved_tensors
+        return grad_out[..., None] * grad, None
