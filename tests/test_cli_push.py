@@ -91,9 +91,32 @@ def test_push_multistep_around_an_obstacle(box_path, tmp_path, capsys):
     assert np.allclose(path[0], [-0.2, -0.1]) and np.allclose(path[-1], [0.2, -0.1])
 
 
+def test_push_under_the_reality_gap_plans_on_the_perceived_mesh(box_path, tmp_path, capsys):
+    out = tmp_path / "gap"
+    args = ["push", str(box_path), "--method", "fixed", "--direction", "0,1", "--json"]
+    assert main([*args, "--reality", "gap", "--seed", "3", "--out", str(out)]) == 0
+    s = _summary(capsys)
+    config = json.loads((out / "config.json").read_text())
+    assert config["reality"]["mode"] == "gap"
+    draw = config["reality_draw"]
+    assert 0.6 <= draw["physics"]["friction_object"] <= 1.4 and 0.5 <= draw["physics"]["mass"] <= 2
+    assert 0 < abs(draw["placement"]["x"]) <= 0.01 and abs(draw["placement"]["y"]) <= 0.01
+    # the spatula pose is built from the perceived mesh: another pose than on the true one
+    nominal = tmp_path / "nominal"
+    assert main([*args, "--out", str(nominal)]) == 0
+    capsys.readouterr()
+    pose_gap = load_poses(out / "candidates.npz").poses
+    pose_nominal = load_poses(nominal / "candidates.npz").poses
+    assert not np.allclose(pose_gap, pose_nominal)
+    assert s["num_feasible"] == 1 and s["reason"] in ("ok", "off_target", "rotated", "toppled",
+                                                      "not_moved")  # fmt: skip
+    assert json.loads((nominal / "config.json").read_text())["reality"]["mode"] == "nominal"
+
+
 @pytest.mark.parametrize(
     "extra, message",
     [
+        (["--reality", "gap", "--goal", "0.1,0"], "single push"),
         (["--direction", "1,0,1"], "table plane"),
         (["--position", "0.5,0"], "workspace"),
         (["--method", "magic"], "unknown method"),

@@ -79,6 +79,16 @@ def test_tiny_run_writes_table_csv_and_reports(tiny):
     for frame in fixed.get("frames", {}).values():  # rendered when OpenGL is available
         assert (out / frame).is_file() and frame in html
     assert summary["success_rate"]["fixed"] == fixed["successes"] / 2
+    # under the gap by default, every rate with its interval, the paired difference
+    assert summary["reality"] == "gap" and fixed["reality"] == "gap"
+    assert all("world" in t for t in fixed["trials"])
+    for m in ("fixed", "dexnoma"):
+        lo, hi = summary["success_rate_ci95"][m]
+        assert 0.0 <= lo <= summary["success_rate"][m] <= hi <= 1.0
+    assert {(d["a"], d["b"]) for d in summary["paired_differences"]} == {("dexnoma", "fixed")}
+    assert (out / "rates.csv").is_file() and (out / "paired.csv").is_file()
+    assert "Paired differences" in md and "Calibration" in md and "Reality: gap" in md
+    assert json.loads((out / "config.json").read_text())["config"]["reality"]["mode"] == "gap"
 
 
 def test_resume_skips_finished_cells_and_gives_the_same_table(tiny, tmp_path):
@@ -127,6 +137,32 @@ def test_infeasible_cell_is_a_dash(menagerie_root, tmp_path, monkeypatch):
     _, summary = write_report(result, tmp_path)
     assert _table(tmp_path)[1][3] == "-"
     assert summary["success_rate"] == {"fixed": 0.0} and summary["infeasible_cells"]["fixed"] == 1
+
+
+def test_nominal_reproduces_the_records_of_the_protocol_before_the_gap(menagerie_root, tmp_path):
+    """``--reality nominal`` is the protocol as it was (records of commit b71779d on the
+    same case: 1 object, 1 direction, 2 trials, n 16, fixed + dexnoma + noranking)."""
+    from pathlib import Path
+
+    from dexnoma.sim.reality import RealityGap
+
+    want = json.loads((Path(__file__).parent / "data/nominal_records_b71779d.json").read_text())
+    config = ProtocolConfig(
+        methods=("fixed", "dexnoma", "noranking"), directions=1, trials=2, n=16, workers=1,
+        frames=False, metrics=False, reality=RealityGap("nominal"),
+    )  # fmt: skip
+    result = run_protocol("procedural:1:100", tmp_path, config)
+    got = [
+        {
+            "method": r["method"], "chosen": r["chosen"], "num_feasible": r["num_feasible"],
+            "num_candidates": r["num_candidates"], "infeasible_reasons": r["infeasible_reasons"],
+            "chosen_score": r["chosen_score"],
+            "trials": [{k: t.get(k) for k in want[0]["trials"][0]} for t in r["trials"]],
+        }
+        for r in result.records
+    ]  # fmt: skip
+    assert got == want
+    assert all(r["reality"] == "nominal" and "world" not in r["trials"][0] for r in result.records)
 
 
 def test_cell_text():

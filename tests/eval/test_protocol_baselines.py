@@ -48,9 +48,15 @@ def store(tmp_path_factory):
     return folder, mesh, near_poses
 
 
-def test_registry_has_the_five_methods():
-    assert set(METHODS) == {"dexnoma", "noranking", "fixed", "nn", "grasp"}
+def test_registry_has_the_methods_and_ranking_rows():
+    assert set(METHODS) == {
+        "dexnoma", "dexnoma-eq3", "dexnoma-robust", "noranking", "fixed", "nn", "grasp"
+    }  # fmt: skip
     assert get_method("nn").rank_mode == "random" and get_method("grasp").rank_mode == "first"
+    assert get_method("dexnoma-eq3").score == "eq3" and get_method("dexnoma").score is None
+    assert get_method("dexnoma-robust").worlds and not get_method("dexnoma").worlds
+    same = {get_method(m).candidates for m in ("dexnoma", "dexnoma-eq3", "dexnoma-robust")}
+    assert same == {get_method("noranking").candidates}  # shared samples: paired rows
 
 
 def test_nn_retrieves_the_unit_with_the_query_bps(store):
@@ -63,13 +69,40 @@ def test_nn_retrieves_the_unit_with_the_query_bps(store):
     found = ctx.cache["nn_last"]
     assert found.object_id == "near" and found.distance < 1e-5
     expected = poses_to_object_frame(near_poses, np.pi / 2)
-    assert poses.shape == (5, 25) and np.allclose(poses, expected, atol=1e-5)
+    # the budget (200) is filled from the next closest unit: 5 of near, then 4 of far
+    assert poses.shape == (9, 25) and found.units == 2
+    assert np.allclose(poses[:5], expected, atol=1e-5)
     # the translation is rotated into the object frame: canonical +x is the push (+y here)
-    assert np.allclose(poses[:, 1], near_poses[:, 0], atol=1e-5)
+    assert np.allclose(poses[:5, 1], near_poses[:, 0], atol=1e-5)
     # at most n poses, a seeded subset
+    exactly = get_method("nn").candidates(ctx, U_OBJ, 5, 0)
+    assert np.allclose(exactly, expected, atol=1e-5) and ctx.cache["nn_last"].units == 1
+    mixed = get_method("nn").candidates(ctx, U_OBJ, 7, 0)
+    assert mixed.shape == (7, 25) and np.allclose(mixed[:5], expected, atol=1e-5)
     few = get_method("nn").candidates(ctx, U_OBJ, 3, 1)
     assert few.shape == (3, 25) and all(any(np.allclose(p, q) for q in expected) for p in few)
     assert np.array_equal(few, get_method("nn").candidates(ctx, U_OBJ, 3, 1))
+
+
+def test_nn_index_exports_compactly_and_reads_back(store, tmp_path):
+    from dexnoma.baselines.nearest import export_index, read_index_file
+
+    folder, mesh, near_poses = store
+    index = load_index(folder)
+    path = tmp_path / "nn_index.npz"
+    export_index(index, path)
+    back = read_index_file(path)
+    assert back.object_id.tolist() == index.object_id.tolist()
+    np.testing.assert_allclose(back.bps, index.bps, rtol=1e-3, atol=1e-3)  # float16
+    for a, b in zip(back.poses, index.poses, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-3, atol=2e-3)
+    ctx = MethodContext(mesh)
+    attach_dataset(ctx, path)  # an exported index works as --data
+    get_method("nn").candidates(ctx, U_OBJ, 200, 0)
+    assert ctx.cache["nn_last"].object_id == "near"
+    (tmp_path / "bad.npz").write_bytes(b"no")
+    with pytest.raises(ConfigError, match="not a dexnoma nn index"):
+        read_index_file(tmp_path / "bad.npz")
 
 
 def test_nn_without_a_dataset_names_data(store):

@@ -8,8 +8,10 @@ direction-canonical frame (push = +x, as every dataset unit is stored) and encod
 BPS; the training unit (an object and a direction) with the closest BPS (Euclidean) among
 those with at least one successful pose is the neighbour, and its successful poses are
 rotated from its canonical frame into the test object's frame. With more than ``n`` poses a
-seeded random subset of ``n`` is kept. The job then picks a random feasible one (paper:
-"we randomly sample hand poses among the feasible planned actions").
+seeded random subset of ``n`` is kept; with fewer, the next closest units add theirs until
+the budget ``n`` is met (the same candidate budget as the model's samples). The job then
+picks a random feasible one (paper: "we randomly sample hand poses among the feasible
+planned actions").
 
 An index can be written compactly (``export_index``: float16 BPS and poses, one ``.npz``)
 and read back (``read_index_file``); an index shipped as ``resources/nn_index.npz`` beside
@@ -41,6 +43,7 @@ class Neighbour:
     direction_angle: float
     distance: float
     poses: np.ndarray
+    units: int = 1
 
 
 def load_index(path: str | os.PathLike, split: str = "train") -> RetrievalIndex:
@@ -71,7 +74,7 @@ def export_index(index: RetrievalIndex, path: str | os.PathLike) -> None:
         np.savez_compressed(
             f,
             format=np.array(_INDEX_FORMAT),
-            object_id=np.asarray(index.object_id).astype(str),
+            object_id=np.array([str(v) for v in index.object_id], dtype="U"),
             direction_angle=np.asarray(index.direction_angle, np.float32),
             bps=np.asarray(index.bps, np.float16),
             poses=poses.astype(np.float16),
@@ -146,7 +149,9 @@ def canonical_bps(cloud_obj: np.ndarray, u_obj) -> np.ndarray:
 def nearest_neighbour(
     index: RetrievalIndex, cloud_obj: np.ndarray, u_obj, n: int, seed: int
 ) -> Neighbour:
-    """Retrieve the closest unit of ``index`` for the cloud and direction (module doc)."""
+    """Retrieve the closest unit of ``index`` for the cloud and direction (module doc);
+    with fewer than ``n`` successful poses there, the next closest units fill the budget
+    (``units`` counts how many were used)."""
     from dexnoma.generative.sampling import direction_angle, poses_to_object_frame
 
     query = canonical_bps(cloud_obj, u_obj)
@@ -155,18 +160,34 @@ def nearest_neighbour(
             f"the dataset's BPS has {index.bps.shape[1]} values, this object's {query.shape[0]}; "
             "use a dataset made with the package's BPS basis"
         )
-    row = index.nearest(query)
-    canon = np.asarray(index.poses[row], dtype=np.float64)
+    dist = np.linalg.norm(index.bps - query[None], axis=1)
+    order = np.argsort(dist, kind="stable")
+    row = int(order[0])
+    taken, count = [], 0
+    for r in order:
+        taken.append(np.asarray(index.poses[r], dtype=np.float64))
+        count += len(taken[-1])
+        if count >= n:
+            break
+    canon = np.concatenate(taken)
     if len(canon) > n:
-        pick = np.random.default_rng(seed).choice(len(canon), size=n, replace=False)
-        canon = canon[np.sort(pick)]
+        first = len(taken[0])
+        if first >= n:  # the nearest unit alone: a seeded subset of it
+            pick = np.sort(np.random.default_rng(seed).choice(first, size=n, replace=False))
+        else:  # all of the nearer units, a seeded subset of the last one
+            head = count - len(taken[-1])
+            rng = np.random.default_rng(seed)
+            last = np.sort(rng.choice(len(taken[-1]), size=n - head, replace=False))
+            pick = np.r_[np.arange(head), head + last]
+        canon = canon[pick]
     poses = poses_to_object_frame(canon, direction_angle(u_obj)).astype(np.float64)
     return Neighbour(
         row=row,
         object_id=str(index.object_id[row]),
         direction_angle=float(index.direction_angle[row]),
-        distance=float(np.linalg.norm(index.bps[row] - query)),
+        distance=float(dist[row]),
         poses=poses,
+        units=len(taken),
     )
 
 

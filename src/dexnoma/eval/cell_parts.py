@@ -64,6 +64,7 @@ def provenance(name: str, config, ctx) -> dict:
                 "object_id": found.object_id,
                 "direction_deg": round(math.degrees(found.direction_angle), 3),
                 "bps_distance": round(found.distance, 5),
+                "units": found.units,
             },
         }
     if name == "grasp":

@@ -7,12 +7,14 @@ Model (``docs/eval.md``, "Reality gap"): the mesh is re-meshed to edges of at mo
 ``max_edge`` (so that the noise has support everywhere, also on an 8-vertex box), scaled
 per axis by factors drawn from ``U[scale]`` (a depth camera's reconstruction gets the size
 wrong by a few per cent: calibration, edge bleeding) and every vertex is moved along its
-normal by a smooth random field of standard deviation ``normal_noise`` (depth noise after
-fusion: ``smoothing`` passes of neighbour averaging make it spatially correlated, as TSDF
-fusion does). The result is re-normalised into the object frame convention (bounding-box
-centre at x = y = 0, lowest point z = 0) as a perception pipeline would define the frame
-from what it sees. Displacement along normals keeps a closed mesh closed for noise below
-the feature size, so mass properties, SDF and convex decomposition stay valid.
+normal by a smooth random field of standard deviation ``normal_noise``, clipped at 2σ
+(depth noise after fusion: ``smoothing`` passes of neighbour averaging make it spatially
+correlated, as TSDF fusion does); vertices on the table plane stay on it (the camera sees
+the table the object stands on, not its underside). The result is re-normalised into the
+object frame convention (bounding-box centre at x = y = 0, lowest point z = 0) as a
+perception pipeline would define the frame from what it sees. Displacement along normals
+keeps a closed mesh closed for noise below the feature size, so mass properties, SDF and
+convex decomposition stay valid.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ import numpy as np
 import trimesh
 
 from dexnoma.errors import ConfigError
+
+_SUPPORT_BAND = 1e-4  # m: vertices this close to z = 0 are on the table plane
 
 
 @dataclass(frozen=True)
@@ -95,9 +99,12 @@ def perceived_mesh(
     fine = scale_axes(fine, factors)
     if config.normal_noise > 0:
         noise = _smooth_field(fine, rng.standard_normal(len(fine.vertices)), config.smoothing)
-        noise *= config.normal_noise / max(float(noise.std()), 1e-12)
+        noise = np.clip(noise / max(float(noise.std()), 1e-12), -2.0, 2.0) * config.normal_noise
         normals = np.asarray(fine.vertex_normals)
-        fine = trimesh.Trimesh(fine.vertices + noise[:, None] * normals, fine.faces, process=False)
+        moved = fine.vertices + noise[:, None] * normals
+        support = fine.vertices[:, 2] < _SUPPORT_BAND  # what rests on the table stays there
+        moved[support, 2] = 0.0
+        fine = trimesh.Trimesh(moved, fine.faces, process=False)
     return renormalize(fine)
 
 
