@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -57,6 +58,54 @@ def test_execution_pushes_the_box_to_the_target(push_job, box_plan):
     assert res.distance_to_target < 0.03 and res.rotation_deg < 10
     assert 0.15 < res.displacement < 0.25
     assert not res.collision and res.hand_object_contact_fraction > 0.5
+
+
+@pytest.mark.parametrize(
+    "placement, part",
+    [
+        (ObjectPlacement(), None),  # the planned push: success
+        (ObjectPlacement(), "descend"),  # what the ranking rolls out
+        (ObjectPlacement(y=0.15), "descend"),  # the box is elsewhere: not moved
+        (ObjectPlacement(x=-0.06), None),  # the hand comes down on the box: collisions
+    ],
+)
+def test_execution_agrees_with_the_per_step_loop(push_job, box_plan, placement, part):
+    """Stepped in C (mujoco.rollout + contact sensors) = the former per-step loop."""
+    from execute_reference import reference_execute
+
+    from dexnoma.planning.execute import execute
+
+    plan, traj = box_plan
+    traj = traj if part is None else traj.starting_at(part)
+    ref = reference_execute(push_job.scene, traj, placement, plan.u_world)
+    new = execute(push_job.scene, traj, placement, plan.u_world)
+    assert (new.success, new.reason, new.collisions) == (ref.success, ref.reason, ref.collisions)
+    np.testing.assert_array_equal(new.final_object_pose, ref.final_object_pose)
+    assert new.hand_object_contact_fraction == ref.hand_object_contact_fraction
+    assert new.tracking_error_max == ref.tracking_error_max
+    assert new.sim_time == pytest.approx(ref.sim_time, abs=1e-12)
+    # the centre now comes from the recorded state (the loop read xipos one step earlier)
+    assert new.distance_to_target == pytest.approx(ref.distance_to_target, abs=1e-4)
+    assert new.rotation_deg == pytest.approx(ref.rotation_deg, abs=1e-6)
+
+
+def test_execution_continues_a_state_like_stepping_on(push_job, box_plan):
+    """With ``data`` given, the roll-out goes on from it, warm start included."""
+    from execute_reference import reference_execute
+
+    from dexnoma.planning.execute import execute, reset_arm_scene
+
+    plan, traj = box_plan
+    first, rest = traj.starting_at("descend"), traj.starting_at("hold")
+    out = []
+    for run in (reference_execute, execute):
+        data = mujoco.MjData(push_job.scene.model)
+        reset_arm_scene(push_job.scene, data, first.arm[0], first.hand[0], ObjectPlacement().qpos())
+        run(push_job.scene, first, ObjectPlacement(), plan.u_world, data=data)
+        out.append(run(push_job.scene, rest, ObjectPlacement(), plan.u_world, data=data))
+        out.append(data.qpos.copy())
+    np.testing.assert_array_equal(out[0].final_object_pose, out[2].final_object_pose)
+    np.testing.assert_array_equal(out[1], out[3])
 
 
 def test_score_is_eq3():

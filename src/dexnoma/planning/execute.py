@@ -4,11 +4,15 @@
 
 The arm's position servos (Menagerie gains, gravity compensated) track the trajectory's
 joint targets, interpolated linearly at every physics step; the fingers hold the pose's
-joints. The object starts at rest at ``placement``. Success follows the paper (§III-A):
+joints. The targets are precomputed as one control sequence and stepped in C
+(``mujoco.rollout``); the checks every ``check_every`` steps read the recorded states and
+the scene's contact sensors (``sim/scene_index.py``) where the former per-step loop read
+``data``. The object starts at rest at ``placement``. Success follows the paper (§III-A):
 after the push and hold, the object's centre (of mass) is within ``success_distance`` of
 the target (start + ``push_distance`` · u_dir, in the table plane) and it turned by at most
 ``max_rotation_deg``. Contacts of the arm with anything, and of the hand with the table,
-are recorded as collisions (Eq. 3's L_coll on the executed motion).
+are recorded as collisions (Eq. 3's L_coll on the executed motion). A MuJoCo warning
+stops the roll-out and fails it (``numerical_nan`` / ``numerical_warning``).
 """
 
 from __future__ import annotations
@@ -19,11 +23,14 @@ from dataclasses import asdict, dataclass, field
 
 import mujoco
 import numpy as np
+from mujoco import rollout as mj_rollout
 
+from dexnoma.errors import ConfigError
 from dexnoma.planning.trajectory import JointTrajectory
 from dexnoma.planning.world import ObjectPlacement, table_direction
-from dexnoma.sim.scene import ROLE_ARM, ROLE_HAND, ROLE_OBJECT, ROLE_TABLE, Scene
-from dexnoma.sim.trial import quat_angle_deg, tilt_deg
+from dexnoma.sim.rollouts import ACTUATORS, STATE_SPEC, get_state, warning_names
+from dexnoma.sim.scene import Scene
+from dexnoma.sim.trial import quat_angle_deg, tilt_deg, warning_trouble
 
 
 @dataclass(frozen=True)
@@ -80,23 +87,29 @@ def reset_arm_scene(scene: Scene, data: mujoco.MjData, q_arm, q_hand, object_qpo
     mujoco.mj_forward(scene.model, data)
 
 
-def _pair_names(scene: Scene, data: mujoco.MjData, depth: float, during_push: bool) -> set[str]:
-    if not data.ncon:
-        return set()
-    g = data.contact.geom[: data.ncon]
-    deep = data.contact.dist[: data.ncon] < -depth
-    r1, r2 = scene.geom_role[g[:, 0]], scene.geom_role[g[:, 1]]
+def _collision_names(scene: Scene, sens: np.ndarray, depth: float, before: np.ndarray) -> set:
+    """Eq. 3's collisions from the contact sensors at the checks ``sens (K, nsensordata)``:
+    any arm contact, a hand–table contact, or a hand–object contact before the push
+    (``before (K,)``), deeper than ``depth``."""
+
+    def deep(adr) -> np.ndarray:  # (K,) a contact of that sensor deeper than `depth`
+        return (sens[:, adr] > 0) & (sens[:, adr + 1] < -depth)
+
     out = set()
-    arm = (r1 == ROLE_ARM) | (r2 == ROLE_ARM)
-    if (arm & deep).any():
+    if any(deep(a).any() for a in scene.sensor_arm):
         out.add("arm")
-    hand = (r1 == ROLE_HAND) | (r2 == ROLE_HAND)
-    if (hand & ((r1 == ROLE_TABLE) | (r2 == ROLE_TABLE)) & deep).any():
+    if deep(scene.sensor_hand_table).any():
         out.add("hand-table")
-    ho = hand & ((r1 == ROLE_OBJECT) | (r2 == ROLE_OBJECT)) & deep
-    if ho.any() and not during_push:
+    if (deep(scene.sensor_hand_object) & before).any():
         out.add("hand-object-before-push")
     return out
+
+
+def _object_center(scene: Scene, object_qpos: np.ndarray) -> np.ndarray:
+    """``(3,)`` world centre of mass of the object at its free-joint pose ``(7,)``."""
+    mat = np.empty(9)
+    mujoco.mju_quat2Mat(mat, object_qpos[3:] / np.linalg.norm(object_qpos[3:]))
+    return object_qpos[:3] + mat.reshape(3, 3) @ scene.object_com
 
 
 def execute(
@@ -124,54 +137,60 @@ def execute(
     else:
         lo, hi = scene.ctrl_range[:, 0], scene.ctrl_range[:, 1]
         data.ctrl[scene.finger_ctrl] = np.clip(traj.hand[0], lo, hi)
+    if scene.sensor_hand_object < 0 or scene.sensor_hand_table < 0:
+        raise ConfigError("execute needs the scene's contact sensors; build it with build_scene")
     t_begin = float(data.time)
-    start_pose = data.qpos[scene.object_qpos : scene.object_qpos + 7].copy()
+    oq = slice(scene.object_qpos, scene.object_qpos + 7)
+    start_pose = data.qpos[oq].copy()
     c0 = data.xipos[scene.object_body].copy()
-    q0 = data.qpos[scene.object_qpos + 3 : scene.object_qpos + 7].copy()
+    q0 = start_pose[3:].copy()
     target = c0 + cfg.push_distance * u
     push = traj.phase("push")
     t_push = (traj.times[push[0]], traj.times[push[1]]) if push else (np.inf, np.inf)
     hold = traj.phase("hold")
     t_hold_end = traj.times[hold[1]] if hold else traj.duration
     n_steps = int(np.ceil(traj.duration / model.opt.timestep))
-    collisions: set[str] = set()
-    contact_checks = contact_hits = 0
-    track_err = 0.0
-    c_end = q_end = None
     step_times = (np.arange(n_steps) + 1) * model.opt.timestep  # trajectory time
     targets = traj.arm_targets(step_times)  # (n_steps, 7), interpolated once
-    for k in range(n_steps):
-        t = step_times[k]
-        data.ctrl[scene.arm_ctrl] = targets[k]
-        mujoco.mj_step(model, data)
-        if k % cfg.check_every:
-            continue
-        in_push = t_push[0] <= t <= t_push[1]
-        phase = "push" if in_push else ("before" if t < t_push[0] else "after")
-        collisions |= _pair_names(scene, data, cfg.collision_depth, phase != "before")
-        track_err = max(track_err, float(np.abs(data.qpos[scene.arm_qpos] - targets[k]).max()))
-        if in_push:
-            contact_checks += 1
-            roles = scene.geom_role[data.contact.geom[: data.ncon]]
-            contact_hits += bool(
-                (
-                    ((roles[:, 0] == ROLE_HAND) & (roles[:, 1] == ROLE_OBJECT))
-                    | ((roles[:, 1] == ROLE_HAND) & (roles[:, 0] == ROLE_OBJECT))
-                ).any()
-            )
-        if c_end is None and t >= t_hold_end:
-            c_end = data.xipos[scene.object_body].copy()
-            q_end = data.qpos[scene.object_qpos + 3 : scene.object_qpos + 7].copy()
-        if recorder is not None:
-            recorder(data, phase)
-    if c_end is None:
-        c_end = data.xipos[scene.object_body].copy()
-        q_end = data.qpos[scene.object_qpos + 3 : scene.object_qpos + 7].copy()
-    final = data.qpos[scene.object_qpos : scene.object_qpos + 7].copy()
+    control = np.repeat(get_state(model, data, ACTUATORS)[None], n_steps, axis=0)
+    control[:, scene.arm_ctrl] = targets
+    state, sens = mj_rollout.rollout(
+        model,
+        data,
+        get_state(model, data)[None],
+        control[None],
+        control_spec=ACTUATORS,
+        initial_warmstart=data.qacc_warmstart.copy()[None],  # a continued state goes on as is
+    )
+    state, sens = state[0], sens[0]
+    trouble = warning_trouble(warning_names(data))  # `data` now holds the last step
+    checks = np.arange(0, n_steps, cfg.check_every)  # 0-based steps checked
+    t = step_times[checks]
+    in_push = (t_push[0] <= t) & (t <= t_push[1])
+    before = t < t_push[0]
+    qp = slice(1, 1 + model.nq)
+    at = state[checks, qp]  # (K, nq)
+    collisions = _collision_names(scene, sens[checks], cfg.collision_depth, before)
+    track_err = float(np.abs(at[:, scene.arm_qpos] - targets[checks]).max()) if len(t) else 0.0
+    hits = sens[checks[in_push], scene.sensor_hand_object] > 0
+    ended = np.flatnonzero(t >= t_hold_end)
+    end_pose = at[ended[0], oq] if len(ended) else state[-1, qp][oq]
+    c_end, q_end = _object_center(scene, end_pose), end_pose[3:]
+    if recorder is not None:
+        replay = mujoco.MjData(model)  # `data` keeps the final state (multi-step goes on)
+        phases = np.where(in_push, "push", np.where(before, "before", "after"))
+        for k, phase in zip(checks, phases, strict=True):
+            mujoco.mj_setState(model, replay, state[k], STATE_SPEC)
+            mujoco.mj_setState(model, replay, control[k], ACTUATORS)
+            mujoco.mj_forward(model, replay)
+            recorder(replay, str(phase))
+    final = data.qpos[oq].copy()
     dist = float(np.linalg.norm((c_end - target)[:2]))
     rot = quat_angle_deg(q0, q_end)
     tilt = tilt_deg(q_end)  # the object starts upright, so this is yaw-invariant
-    if not np.isfinite(final).all():
+    if trouble is not None:
+        reason = trouble[0]
+    elif not np.isfinite(final).all():
         reason = "numerical_nan"
     elif tilt > cfg.topple_tilt_deg:
         reason = "toppled"
@@ -191,7 +210,7 @@ def execute(
         tilt_deg=tilt,
         collision=bool(collisions),
         collisions=sorted(collisions),
-        hand_object_contact_fraction=contact_hits / contact_checks if contact_checks else 0.0,
+        hand_object_contact_fraction=float(hits.mean()) if len(hits) else 0.0,
         tracking_error_max=track_err,
         initial_object_pose=start_pose,
         final_object_pose=final,
