@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from sim_fixtures import BOX_EXTENTS, box_mesh, pose_from
+from sim_fixtures import BOX_EXTENTS, pose_from
 
 from dexnoma.errors import ConfigError
 from dexnoma.sim.push import PushConfig, push_trial
@@ -79,13 +79,10 @@ def test_nan_pose_is_reported_not_raised(box_scene, flat_push_pose):
 
 
 def test_unstable_physics_is_reported_not_raised(
-    flat_push_pose, menagerie_root, monkeypatch, tmp_path
+    unstable_scene, flat_push_pose, monkeypatch, tmp_path
 ):
     monkeypatch.chdir(tmp_path)  # MuJoCo's default warning handler writes MUJOCO_LOG.TXT
-
-    mesh = box_mesh()
-    cfg = SceneConfig(integrator="euler", finger_kp=1e7, timestep=0.01, weld_timeconst=0.02)
-    scene = build_scene(mesh, [mesh], cfg)
+    scene = unstable_scene
     r = push_trial(scene, scene.make_data(), flat_push_pose, (1.0, 0.0))
     assert not r.success and r.reason.startswith("numerical_")
     assert "BADQACC" in r.detail

@@ -6,12 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 from push_reference import reference_push_trial
-from sim_fixtures import BOX_EXTENTS, box_mesh, pose_from
+from sim_fixtures import BOX_EXTENTS, pose_from
 
 from dexnoma.sim.augment import AugmentConfig, perturb_pose
 from dexnoma.sim.push import PushConfig, check_steps, push_trial, push_trials
 from dexnoma.sim.rollouts import RolloutRunner, get_state
-from dexnoma.sim.scene import SceneConfig, build_scene
 from dexnoma.sim.trial import contact_summary
 
 LIMITS = np.full(16, 3.0)
@@ -71,12 +70,10 @@ def test_labels_agree_with_the_per_step_loop(box_scene, fixed_cases):
 
 
 def test_unstable_physics_agrees_and_batches_read_each_trials_warnings(
-    flat_push_pose, menagerie_root, monkeypatch, tmp_path
+    unstable_scene, flat_push_pose, monkeypatch, tmp_path
 ):
     monkeypatch.chdir(tmp_path)  # MuJoCo's default warning handler writes MUJOCO_LOG.TXT
-    mesh = box_mesh()
-    cfg = SceneConfig(integrator="euler", finger_kp=1e7, timestep=0.01, weld_timeconst=0.02)
-    scene = build_scene(mesh, [mesh], cfg)
+    scene = unstable_scene
     ref = reference_push_trial(scene, scene.make_data(), flat_push_pose, (1.0, 0.0))
     # three trials on two threads: the first two are rerun alone to read their warnings
     new = push_trials(scene, np.stack([flat_push_pose] * 3), (1.0, 0.0), workers=2)

@@ -30,7 +30,7 @@ from dexnoma.planning.trajectory import JointTrajectory
 from dexnoma.planning.world import ObjectPlacement, table_direction
 from dexnoma.sim.rollouts import ACTUATORS, STATE_SPEC, get_state, warning_names
 from dexnoma.sim.scene import Scene
-from dexnoma.sim.trial import quat_angle_deg, tilt_deg, warning_trouble
+from dexnoma.sim.trial import push_outcome, quat_angle_deg, tilt_deg, warning_trouble
 
 
 @dataclass(frozen=True)
@@ -188,24 +188,26 @@ def execute(
     dist = float(np.linalg.norm((c_end - target)[:2]))
     rot = quat_angle_deg(q0, q_end)
     tilt = tilt_deg(q_end)  # the object starts upright, so this is yaw-invariant
+    moved = float(np.linalg.norm((c_end - c0)[:2]))
     if trouble is not None:
         reason = trouble[0]
     elif not np.isfinite(final).all():
         reason = "numerical_nan"
-    elif tilt > cfg.topple_tilt_deg:
-        reason = "toppled"
-    elif rot > cfg.max_rotation_deg:
-        reason = "rotated"
-    elif dist > cfg.success_distance:
-        moved = float(np.linalg.norm((c_end - c0)[:2]))
-        reason = "not_moved" if moved < 0.02 else "off_target"
     else:
-        reason = "ok"
+        reason = push_outcome(
+            tilt,
+            rot,
+            dist,
+            moved,
+            topple_tilt_deg=cfg.topple_tilt_deg,
+            max_rotation_deg=cfg.max_rotation_deg,
+            success_distance=cfg.success_distance,
+        )
     return ExecutionResult(
         success=reason == "ok",
         reason=reason,
         distance_to_target=dist,
-        displacement=float(np.linalg.norm((c_end - c0)[:2])),
+        displacement=moved,
         rotation_deg=rot,
         tilt_deg=tilt,
         collision=bool(collisions),

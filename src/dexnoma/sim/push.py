@@ -45,6 +45,7 @@ from dexnoma.sim.trial import (
     NumericalGuard,
     TrialResult,
     penetration_failure,
+    push_outcome,
     quat_angle_deg,
     recorded_trouble,
     tilt_deg,
@@ -180,14 +181,17 @@ def _judge(scene, cfg: PushConfig, start: _Start, rec: Recording, guard: Numeric
     res.rotation_deg = quat_angle_deg(start.q0, final[3:])
     res.tilt_deg = tilt_deg(final[3:])
     res.toppled = res.tilt_deg > cfg.topple_tilt_deg
-    if res.toppled:
-        res.reason = "toppled"
-    elif res.rotation_deg > cfg.max_rotation_deg:
-        res.reason = "rotated"
-    elif res.distance_to_target > cfg.success_distance:
-        res.reason = "not_moved" if res.displacement < cfg.not_moved_distance else "off_target"
-    else:
-        res.success, res.reason = True, "ok"
+    res.reason = push_outcome(
+        res.tilt_deg,
+        res.rotation_deg,
+        res.distance_to_target,
+        res.displacement,
+        topple_tilt_deg=cfg.topple_tilt_deg,
+        max_rotation_deg=cfg.max_rotation_deg,
+        success_distance=cfg.success_distance,
+        not_moved_distance=cfg.not_moved_distance,
+    )
+    res.success = res.reason == "ok"
     start.own_seconds += time.perf_counter() - t0
     return res
 

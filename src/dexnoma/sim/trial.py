@@ -174,6 +174,29 @@ def recorded_trouble(
     return first, vel
 
 
+def push_outcome(
+    tilt: float,
+    rotation: float,
+    distance: float,
+    displacement: float,
+    *,
+    topple_tilt_deg: float,
+    max_rotation_deg: float,
+    success_distance: float,
+    not_moved_distance: float = 0.02,
+) -> str:
+    """The paper's push verdict (§III-A), first that applies: ``toppled`` (tilt, degrees),
+    ``rotated``, then ``not_moved`` / ``off_target`` (xy distance of the centre to the
+    target and its displacement, m), else ``ok``."""
+    if tilt > topple_tilt_deg:
+        return "toppled"
+    if rotation > max_rotation_deg:
+        return "rotated"
+    if distance > success_distance:
+        return "not_moved" if displacement < not_moved_distance else "off_target"
+    return "ok"
+
+
 def quat_angle_deg(q0: np.ndarray, q1: np.ndarray) -> float:
     """Angle (degrees) of the relative rotation between two wxyz quaternions."""
     q0 = q0 / np.linalg.norm(q0)
