@@ -1,5 +1,6 @@
 """``dexnoma train`` and ``dexnoma sample`` end to end, and their bad inputs (exit 2)."""
 
+import importlib.util
 import json
 
 import numpy as np
@@ -41,12 +42,16 @@ def test_train_cli_writes_a_run_and_resumes(tiny_npz, tmp_path, capsys, monkeypa
         ]
     )
     assert rc == 0
-    s = _summary(capsys)
+    err = capsys.readouterr()
+    s = json.loads(err.out.strip().splitlines()[-1])
     assert s["epochs_done"] == 2 and s["preset"] == "small" and not s["resumed"]
     assert s["num_train"] + s["num_val"] == 120 and s["num_val"] > 0
     assert s["model_mb"] <= 25.0
     assert (out / MODEL_FILE).is_file() and (out / CHECKPOINT_FILE).is_file()
-    assert list((out / "tb").glob("events.out.tfevents.*"))  # TensorBoard logs
+    if importlib.util.find_spec("tensorboard") is not None:
+        assert list((out / "tb").glob("events.out.tfevents.*"))  # TensorBoard logs
+    else:  # the optional extra is missing: one line says so, the run goes on
+        assert "tensorboard is not installed" in err.err and not (out / "tb").exists()
     # the same command again: a finished run, nothing to do
     rc = main(["train", "--data", str(tiny_npz), "--out", str(out), "--json"])
     s2 = _summary(capsys)
@@ -196,3 +201,16 @@ def test_sample_cli_missing_or_corrupt_model_exits_2(box_path, tmp_path, capsys)
     assert rc == 2 and "not a readable safetensors" in err and len(err.splitlines()) == 1
     rc = main(["sample", str(tmp_path / "nope.obj"), "--out", str(tmp_path / "z.npz")])
     assert rc == 2 and len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_train_without_tensorboard_says_so_and_goes_on(tiny_npz, tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # as if not installed
+    out = tmp_path / "run"
+    argv = ["train", "--data", str(tiny_npz), "--preset", "small", "--out", str(out)]
+    rc = main([*argv, *FAST[:-1], "--epochs", "1", "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0 and json.loads(captured.out.strip().splitlines()[-1])["epochs_done"] == 1
+    assert "tensorboard is not installed" in captured.err and not (out / "tb").exists()
+    assert (out / MODEL_FILE).is_file()
