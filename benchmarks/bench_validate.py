@@ -15,8 +15,13 @@ same number of steps per trial, ``--workers`` threads each, best of ``--repeats`
 - ``bare loop``: reset, then per step the same mocap update and ``mj_step`` in Python;
 - ``C rollout``: ``mujoco.rollout`` of the same precomputed controls, nothing else (the
   same pushes stepped in C: the like-for-like reference);
+- ``C rollout still``: the same roll-outs with the wrist held at its start;
 - ``C mj_step``: reset, then ``mj_step(model, data, nstep)`` in one call (wrist still, so
   no pushing contacts: cheaper physics, an upper bound on the step rate).
+
+The last line gives the constraint solver's mean iterations per step, pushing and still
+(one trial stepped in Python): the push's physics, not the stepping, is what the two
+``still`` rows do not pay.
 
 With ``--poses``, poses that start penetrating fail unsimulated, so the validator row is
 not comparable with the bare rows there; the box workload is the like-for-like figure.
@@ -141,6 +146,15 @@ def main() -> None:
             m, datas[: max(1, pool.nthread)], state0, control, control_spec=WRIST_AND_FINGERS
         )
 
+    still = control.copy()  # the same roll-outs with the wrist held where it starts
+    col = m.nu + 3 * scene.mocap
+    still[:, :, col : col + 3] = control[:, :1, col : col + 3]
+
+    def c_still():
+        pool.rollout(
+            m, datas[: max(1, pool.nthread)], state0, still, control_spec=WRIST_AND_FINGERS
+        )
+
     def c_step(d, pose):
         scene.reset(d, pose)
         mujoco.mj_step(m, d, nstep=total)
@@ -150,6 +164,7 @@ def main() -> None:
         "per-step loop": (per_step, True, len(poses)),
         "bare loop": (bare_loop, True, len(poses)),
         "C rollout": (c_rollout, False, len(state0)),
+        "C rollout still": (c_still, False, len(state0)),
         "C mj_step": (c_step, True, len(poses)),
     }
     best, results = dict.fromkeys(rows, np.inf), None
@@ -166,6 +181,17 @@ def main() -> None:
                 results = out
     rates = {name: rows[name][2] / best[name] for name in rows}
     pool.close()
+    iters = {}
+    for name, ctl in (("push", control[0]), ("still", still[0])):
+        d = datas[0]
+        mujoco.mj_setState(m, d, state0[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        d.qacc_warmstart[:] = 0
+        n_it = []
+        for k in range(total):
+            mujoco.mj_setState(m, d, ctl[k], WRIST_AND_FINGERS)
+            mujoco.mj_step(m, d)
+            n_it.append(int(d.solver_niter[0]))
+        iters[name] = float(np.mean(n_it[n_settle : n_settle + n_push]))
     simulated = sum(r.steps == total for r in results)
     print(
         f"scene: {m.ngeom} geoms, nv {m.nv}, timestep {m.opt.timestep} s, "
@@ -175,13 +201,17 @@ def main() -> None:
         f"{os.cpu_count()} CPUs; load average {load0[0]:.2f} -> {os.getloadavg()[0]:.2f}"
     )
     for name, tps in rates.items():
-        print(f"{name:>13}: {tps:8.1f} push trials/s  ({tps * total / 1000:.1f} k steps/s)")
+        print(f"{name:>15}: {tps:8.1f} push trials/s  ({tps * total / 1000:.1f} k steps/s)")
     v = rates["validator"]
     print(
         f"validator / C rollout = {v / rates['C rollout']:.3f}; "
         f"validator / C mj_step = {v / rates['C mj_step']:.3f}; "
         f"validator / bare loop = {v / rates['bare loop']:.3f}; "
         f"validator / per-step loop = {v / rates['per-step loop']:.3f}"
+    )
+    print(
+        f"solver iterations per step during the push phase: {iters['push']:.2f} pushing, "
+        f"{iters['still']:.2f} with the wrist still"
     )
 
 
