@@ -87,7 +87,16 @@ def test_bad_input_exits_2(box_files, tmp_path, capsys):
     )
     leap = save_poses(tmp_path / "leap.npz", PoseFile(**{**pf.__dict__, "hand": "leap"}))
     assert "--hand leap" in _run_bad(
+        ["validate", str(leap), "--object", str(mesh_path), "--out", out, "--hand", "allegro"],
+        capsys,
+    )
+    assert "joint order" in _run_bad(  # LEAP by name, Allegro joints inside
         ["validate", str(leap), "--object", str(mesh_path), "--out", out], capsys
+    )
+    assert "is a grasp test" in _run_bad(
+        ["validate", str(poses_path), "--object", str(mesh_path), "--out", out]
+        + ["--protocol", "dexgraspbench"],
+        capsys,
     )
     assert "mesh file not found" in _run_bad(
         ["validate", str(poses_path), "--object", str(tmp_path / "no.obj"), "--out", out], capsys
@@ -108,3 +117,62 @@ def test_validate_grasp_task_runs_the_grasp_tests(box_files, tmp_path, capsys):
     assert main(argv) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["task"] == "grasp" and summary["failure_reasons"] == {"slipped": 1}
+
+
+def test_validate_reads_the_hand_from_the_pose_file(box_files, tmp_path, capsys):
+    """Issue 17: a LEAP pose file validates without ``--hand leap``."""
+    from dexnoma.hand import load_hand
+
+    root, mesh_path, _, pf = box_files
+    leap = load_hand("leap")
+    pose = np.zeros(leap.pose_dim, dtype=np.float32)
+    pose[:3] = (-0.3, 0.0, 0.1)  # far behind the box: a valid pose that pushes nothing
+    pose[3], pose[7] = 1.0, 1.0  # identity rotation
+    pose[9:] = leap.open_pose().numpy()
+    path = save_poses(
+        tmp_path / "leap.npz",
+        PoseFile(
+            poses=pose[None], frame="object", task="push", direction=(1.0, 0.0), hand="leap",
+            joint_names=leap.joint_names,
+        ),
+    )  # fmt: skip
+    out = tmp_path / "leap_out.npz"
+    argv = ["validate", str(path), "--object", str(mesh_path), "--out", str(out), "--json"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["num_poses"] == 1 and summary["failure_reasons"] == {"not_moved": 1}
+    labelled = load_poses(out)
+    assert labelled.hand == "leap" and labelled.config["validate"]["hand"] == "leap"
+
+
+def test_validate_grasp_with_the_dexgraspbench_protocol(tmp_path, capsys, menagerie_root):
+    from grasp_fixtures import pinch_box
+
+    from dexnoma.hand import load_hand
+    from dexnoma.sim.scene import build_scene
+
+    box = box_mesh()
+    pinch, pose = pinch_box(build_scene(box, [box]))
+    mesh_path = tmp_path / "pinch_box.obj"
+    pinch.export(mesh_path)
+    hand = load_hand("allegro")
+    open_pose = pose.copy()
+    open_pose[9:] = hand.open_pose().numpy()
+    path = save_poses(
+        tmp_path / "grasps.npz",
+        PoseFile(
+            poses=np.stack([pose, open_pose]).astype(np.float32), frame="object", task="grasp",
+            direction=None, hand="allegro", joint_names=hand.joint_names,
+        ),
+    )  # fmt: skip
+    out = tmp_path / "labelled.npz"
+    argv = ["validate", str(path), "--object", str(mesh_path), "--out", str(out), "--json"]
+    assert main(argv + ["--protocol", "dexgraspbench", "--workers", "1"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["protocol"] == "dexgraspbench" and summary["task"] == "grasp"
+    assert summary["success_rate"] == 0.5 and summary["failure_reasons"] == {"slipped": 1}
+    assert summary["mean_q1_success"] > 0 and summary["mean_penetration"] < 1e-3
+    labels = load_poses(out).labels
+    assert labels["success"].tolist() == [True, False]
+    assert labels["dgb_contact_num"].tolist()[0] == 3 and labels["dgb_q1"][1] == 0.0
+    assert load_poses(out).config["validate"]["grasp_protocol"] == "dexgraspbench"
