@@ -9,6 +9,7 @@ small LEAP/Shadow fingertips).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -238,6 +239,9 @@ class GeomSet:
 
     ``kind_code (G,)``: 0 box (incl. mesh bounding boxes), 1 capsule, 2 sphere, 3 cylinder.
     ``link (G,)``, ``size (G, 3)``, ``pos (G, 3)`` and ``rot (G, 3, 3)`` in link frames.
+    For culling, one bounding sphere per link that carries geoms: ``sphere_link (S,)``,
+    ``sphere_center (S, 3)`` (link frame), ``sphere_radius (S,)``, and ``sphere_geoms
+    (S, M)``: the geoms of that link, padded with −1.
     """
 
     kind_code: Tensor
@@ -245,17 +249,43 @@ class GeomSet:
     size: Tensor
     pos: Tensor
     rot: Tensor
+    sphere_link: Tensor
+    sphere_center: Tensor
+    sphere_radius: Tensor
+    sphere_geoms: Tensor
 
     @classmethod
     def from_geoms(cls, geoms: list[CollisionGeom]) -> GeomSet:
         code = {BOX: 0, MESH: 0, CAPSULE: 1, SPHERE: 2, CYLINDER: 3}
-        pos = [g.pos + (g.rot @ g.center if g.center is not None else 0.0) for g in geoms]
-        return cls(
+        pos = np.stack([g.pos + (g.rot @ g.center if g.center is not None else 0.0) for g in geoms])
+        out = cls(
             kind_code=torch.tensor([code[g.kind] for g in geoms]),
             link=torch.tensor([g.link for g in geoms]),
             size=torch.as_tensor(np.stack([g.size for g in geoms])),
-            pos=torch.as_tensor(np.stack(pos)),
+            pos=torch.as_tensor(pos),
             rot=torch.as_tensor(np.stack([g.rot for g in geoms])),
+            sphere_link=torch.zeros(0, dtype=torch.long),
+            sphere_center=torch.zeros(0, 3, dtype=torch.float64),
+            sphere_radius=torch.zeros(0, dtype=torch.float64),
+            sphere_geoms=torch.zeros(0, 0, dtype=torch.long),
+        )
+        geom_radius = out.bounding_half_extents.norm(dim=-1).numpy()
+        links = sorted({g.link for g in geoms})
+        members = [[k for k, g in enumerate(geoms) if g.link == link] for link in links]
+        centers, radii = [], []
+        for m in members:
+            c = (pos[m].min(0) + pos[m].max(0)) / 2
+            centers.append(c)
+            radii.append((np.linalg.norm(pos[m] - c, axis=1) + geom_radius[m]).max())
+        table = np.full((len(links), max(map(len, members))), -1)
+        for i, m in enumerate(members):
+            table[i, : len(m)] = m
+        return dataclasses.replace(
+            out,
+            sphere_link=torch.tensor(links),
+            sphere_center=torch.as_tensor(np.stack(centers)),
+            sphere_radius=torch.as_tensor(np.array(radii) * (1 + 1e-4) + 1e-5),
+            sphere_geoms=torch.as_tensor(table),
         )
 
     @property
@@ -279,6 +309,10 @@ class GeomSet:
             self.size.to(dtype=dtype, device=device),
             self.pos.to(dtype=dtype, device=device),
             self.rot.to(dtype=dtype, device=device),
+            self.sphere_link.to(device),
+            self.sphere_center.to(dtype=dtype, device=device),
+            self.sphere_radius.to(dtype=dtype, device=device),
+            self.sphere_geoms.to(device),
         )
 
 
@@ -374,26 +408,49 @@ def hand_penetration_depth(
 ) -> Tensor:
     """Per point, the deepest penetration into any hand geom, ``max(0, −min_g d_g)``.
 
-    Same inputs as :func:`hand_signed_distance`; returns ``(B, P)``. Points are tested
-    against every geom's bounding box without gradients first; only the (few) candidate
-    pairs are evaluated exactly and differentiably, which makes this many times cheaper
-    than the dense SDF when used as an energy term.
+    Same inputs as :func:`hand_signed_distance`; returns ``(B, P)``. Without gradients,
+    points are culled first against each link's bounding sphere, then against the
+    bounding boxes of that link's geoms; only the (few) remaining pairs are evaluated
+    exactly and differentiably, which makes this many times cheaper than the dense SDF
+    when used as an energy term.
     """
     b_size = link_rot.shape[0]
     if points.ndim == 2:
         points = points.expand(b_size, -1, -1)
-    with torch.no_grad():  # candidates: points inside a geom's bounding box
-        rot, pos = geom_frames(geoms, link_rot, link_pos)
-        local = _points_ingeom_frames(rot, pos, points)
-        b, p, g = torch.nonzero((local.abs() < geoms.bounding_half_extents).all(-1), as_tuple=True)
+    b, p, g = _candidate_pairs(geoms, link_rot, link_pos, points)
     depth = points.new_zeros(b_size * points.shape[1])
     if b.numel() == 0:
         return depth.view(b_size, -1) + 0 * link_pos.sum()  # keep the graph connected
-    link = geoms.link[g]
-    rot_b = link_rot[b, link] @ geoms.rot[g]  # (N, 3, 3)
-    pos_b = link_pos[b, link] + (link_rot[b, link] @ geoms.pos[g][..., None]).squeeze(-1)
-    local_b = ((points[b, p] - pos_b)[:, None, :] @ rot_b).squeeze(1)
-    d = pair_sdf(local_b, geoms.kind_code[g], geoms.size[g])
+    d = pair_sdf(
+        _pair_local(geoms, link_rot, link_pos, points, b, p, g), geoms.kind_code[g], geoms.size[g]
+    )
     flat = b * points.shape[1] + p
     depth = depth.scatter_reduce(0, flat, (-d).clamp_min(0), reduce="amax", include_self=True)
     return depth.view(b_size, -1)
+
+
+def _pair_local(geoms: GeomSet, link_rot, link_pos, points, b, p, g) -> Tensor:
+    """``points[b, p]`` in the frame of geom ``g`` of pose ``b``, ``(N, 3)``."""
+    link = geoms.link[g]
+    rot_l = link_rot[b, link]
+    rot_g = rot_l @ geoms.rot[g]  # (N, 3, 3)
+    pos_g = link_pos[b, link] + (rot_l @ geoms.pos[g][..., None]).squeeze(-1)
+    return ((points[b, p] - pos_g)[:, None, :] @ rot_g).squeeze(1)
+
+
+@torch.no_grad()
+def _candidate_pairs(geoms: GeomSet, link_rot, link_pos, points):
+    """``(b, p, g)`` index triples of points inside geom ``g``'s local bounding box:
+    first every point against each link's bounding sphere ``(B, P, S)``, then the
+    survivors against that link's geoms."""
+    s_link = geoms.sphere_link
+    rot_s = link_rot[:, s_link]
+    centers = link_pos[:, s_link] + (rot_s @ geoms.sphere_center[..., None]).squeeze(-1)
+    d2 = (points[:, :, None, :] - centers[:, None]).square().sum(-1)  # (B, P, S)
+    b, p, s = torch.nonzero(d2 < geoms.sphere_radius.square(), as_tuple=True)
+    g = geoms.sphere_geoms[s]  # (N, M)
+    valid = g >= 0
+    b, p, g = b[:, None].expand_as(g)[valid], p[:, None].expand_as(g)[valid], g[valid]
+    local = _pair_local(geoms, link_rot, link_pos, points, b, p, g)
+    inside = (local.abs() < geoms.bounding_half_extents[g]).all(-1)
+    return b[inside], p[inside], g[inside]

@@ -2,9 +2,13 @@
 
 A box is covered by spheres of radius equal to its smallest half-extent, on a grid over
 its two larger axes; a capsule/cylinder by spheres of its radius along its axis; a sphere
-by itself. Pairs are checked only between *non-adjacent* links: not the same link, not
-parent and child, not excluded from contact in the MJCF, and not already overlapping at
-the canonical open pose (structural overlaps, e.g. of neighbouring knuckles).
+by itself. Geoms thinner than ``min_radius`` (bracket plates of a few mm) get none: their
+tiny spheres would multiply the pairs (LEAP: 1,385 spheres, 547k pairs) for geometry
+their thicker neighbours already cover. Pairs are checked only between *non-adjacent*
+links: not the same link, not parent and child, not excluded from contact in the MJCF,
+not already overlapping at the canonical open pose (structural overlaps, e.g. of
+neighbouring knuckles), and reachable: closer than ``margin`` in at least one of a set of
+random joint configurations (:func:`keep_reachable_pairs`).
 E_spen = Σ_pairs max(0, r_i + r_j − ‖c_i − c_j‖).
 """
 
@@ -68,11 +72,16 @@ def geom_spheres(geom: CollisionGeom) -> tuple[np.ndarray, np.ndarray]:
     return local @ geom.rot.T + geom.pos, np.full(len(local), r)
 
 
+def _thickness(geom: CollisionGeom) -> float:
+    return float(geom.size.min() if geom.kind in (BOX, MESH) else geom.size[0])
+
+
 def build_keypoints(
     geoms: list[CollisionGeom],
     parent: tuple[int, ...],
     excluded: set[frozenset[int]],
     open_centers_fn,
+    min_radius: float = 0.0,
 ) -> SelfPenetrationKeypoints:
     """Keypoints for a hand.
 
@@ -82,9 +91,12 @@ def build_keypoints(
         excluded: link pairs excluded from contact in the MJCF.
         open_centers_fn: maps ``(K, 3)`` link-frame centres and ``(K,)`` links to ``(K, 3)``
             positions at the open pose, to drop structural overlaps.
+        min_radius: geoms thinner than this (m) carry no spheres.
     """
     centers, radii, links = [], [], []
     for g in geoms:
+        if _thickness(g) < min_radius:
+            continue
         c, r = geom_spheres(g)
         centers.append(c)
         radii.append(r)
@@ -95,7 +107,9 @@ def build_keypoints(
     i, j = np.triu_indices(len(r), k=1)
     li, lj = link[i], link[j]
     adjacent = (li == lj) | (np.asarray(parent)[li] == lj) | (np.asarray(parent)[lj] == li)
-    adjacent |= np.array([frozenset((a, b)) in excluded for a, b in zip(li, lj, strict=True)])
+    for a, b in excluded:
+        a, b = sorted((a, b))
+        adjacent |= (np.minimum(li, lj) == a) & (np.maximum(li, lj) == b)
     world = open_centers_fn(c, link)
     overlap = np.linalg.norm(world[i] - world[j], axis=1) < r[i] + r[j]
     keep = ~adjacent & ~overlap
@@ -104,6 +118,29 @@ def build_keypoints(
         radii=torch.as_tensor(r),
         link=torch.as_tensor(link),
         pairs=torch.as_tensor(np.stack([i[keep], j[keep]], -1)),
+    )
+
+
+def keep_reachable_pairs(
+    keypoints: SelfPenetrationKeypoints, sampled_centers: Tensor, margin: float
+) -> SelfPenetrationKeypoints:
+    """Only the pairs that come within ``margin`` (m) of overlapping in at least one of the
+    sampled configurations ``sampled_centers (N, K, 3)`` (link-frame centres placed by FK
+    of random joint configurations, fixed root). Sphere pairs on fingers that never meet
+    (an index tip and the little finger's base) cost as much as those that do. Spheres
+    left in no pair are dropped and the pairs renumbered."""
+    i, j = keypoints.pairs[:, 0], keypoints.pairs[:, 1]
+    k = len(keypoints.radii)
+    closest = torch.full((k, k), float("inf"), dtype=sampled_centers.dtype)
+    for chunk in sampled_centers.split(128):
+        closest = torch.minimum(closest, torch.cdist(chunk, chunk).amin(0))
+    gap = closest[i, j] - keypoints.radii[i] - keypoints.radii[j]
+    pairs = keypoints.pairs[gap < margin]
+    used = torch.unique(pairs)  # spheres in no pair are dropped (E_spen is dense in K²)
+    new_index = torch.full((len(keypoints.radii),), -1, dtype=torch.long)
+    new_index[used] = torch.arange(len(used))
+    return SelfPenetrationKeypoints(
+        keypoints.centers[used], keypoints.radii[used], keypoints.link[used], new_index[pairs]
     )
 
 

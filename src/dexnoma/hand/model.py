@@ -25,13 +25,19 @@ from dexnoma.hand.contacts import (
     sample_contact_candidates,
     sample_hand_surface,
 )
+from dexnoma.hand.fitting import fit_hand_geoms
 from dexnoma.hand.geoms import (
+    CollisionGeom,
     GeomSet,
     collision_geoms_from_mjmodel,
     hand_penetration_depth,
     hand_signed_distance,
 )
-from dexnoma.hand.keypoints import SelfPenetrationKeypoints, build_keypoints
+from dexnoma.hand.keypoints import (
+    SelfPenetrationKeypoints,
+    build_keypoints,
+    keep_reachable_pairs,
+)
 from dexnoma.hand.kinematics import (
     KinematicTree,
     forward_kinematics,
@@ -42,6 +48,12 @@ from dexnoma.hand.kinematics import (
 from dexnoma.hand.spec import HandSpec, get_hand_spec
 
 DEFAULT_NUM_SURFACE_POINTS = 1024
+KEYPOINT_MIN_RADIUS = 0.006
+"""Geoms thinner than this (m) carry no self-penetration spheres (``keypoints.py``)."""
+KEYPOINT_PAIR_MARGIN = 0.01
+"""Keypoint pairs that never come within this (m) in the sampled configurations are dropped."""
+KEYPOINT_SAMPLES = 2048
+"""Random joint configurations (uniform in the limits, seed 0) that decide reachability."""
 
 
 class HandModel:
@@ -68,7 +80,7 @@ class HandModel:
             mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, n) for n in tree64.body_names
         ]
         self.body_ids = body_ids
-        self.geoms = collision_geoms_from_mjmodel(mj_model, body_ids)
+        self.geoms: list[CollisionGeom] = collision_geoms_from_mjmodel(mj_model, body_ids)
         jnt_ids = [
             mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in tree64.joint_names
         ]
@@ -154,6 +166,17 @@ class HandModel:
     # -------------------------------------------------------------------- points
 
     @cached_property
+    def energy_geoms(self) -> list[CollisionGeom]:
+        """The primitives the torch energy uses (signed distance, penetration, surface points,
+        self-penetration keypoints): :attr:`geoms` itself, or for a hand with
+        ``spec.fit_primitives`` each mesh geom replaced by its fitted covering primitive
+        (``fitting.py``). ``geoms`` stays the MJCF's, as MuJoCo collides them; contact
+        candidates are sampled on it."""
+        if not self.spec.fit_primitives:
+            return self.geoms
+        return fit_hand_geoms(self.geoms)
+
+    @cached_property
     def _candidates64(self) -> ContactCandidates:
         return sample_contact_candidates(
             self.spec, self.link_names, self.geoms, seed=self.candidate_seed
@@ -168,11 +191,13 @@ class HandModel:
     ) -> SurfacePoints:
         """``n`` points area-uniform on the collision surface, in link frames; with
         ``with_corners`` plus every primitive's extreme points (``contacts.geom_corners``)."""
-        return sample_hand_surface(self.geoms, n, seed, with_corners).to(self.dtype, self.device)
+        surface = sample_hand_surface(self.energy_geoms, n, seed, with_corners)
+        return surface.to(self.dtype, self.device)
 
     @cached_property
     def geom_set(self) -> GeomSet:
-        return GeomSet.from_geoms(self.geoms).to(self.dtype, self.device)
+        """:attr:`energy_geoms` stacked for batched signed distance."""
+        return GeomSet.from_geoms(self.energy_geoms).to(self.dtype, self.device)
 
     def signed_distance(
         self,
@@ -203,15 +228,27 @@ class HandModel:
 
     @cached_property
     def self_penetration_keypoints(self) -> SelfPenetrationKeypoints:
-        open_pose = self._identity64()
+        """Spheres inside :attr:`energy_geoms` and the sphere pairs E_spen checks
+        (``keypoints.py``): non-adjacent links, apart at the open pose, and within
+        ``KEYPOINT_PAIR_MARGIN`` in one of ``KEYPOINT_SAMPLES`` random configurations."""
 
-        def at_open(centers: np.ndarray, links: np.ndarray) -> np.ndarray:
-            rot, pos = forward_kinematics(self._tree64, open_pose)
-            return transform_link_points(
-                rot, pos, torch.as_tensor(links), torch.as_tensor(centers)
-            )[0].numpy()
+        def centers_at(pose: Tensor, centers, links) -> Tensor:
+            rot, pos = forward_kinematics(self._tree64, pose)
+            return transform_link_points(rot, pos, torch.as_tensor(links), torch.as_tensor(centers))
 
-        kp = build_keypoints(self.geoms, self.tree.parent, self.excluded_pairs, at_open)
+        kp = build_keypoints(
+            self.energy_geoms,
+            self.tree.parent,
+            self.excluded_pairs,
+            lambda c, links: centers_at(self._identity64(), c, links)[0].numpy(),
+            min_radius=KEYPOINT_MIN_RADIUS,
+        )
+        gen = torch.Generator().manual_seed(0)
+        u = torch.rand(KEYPOINT_SAMPLES, self.num_joints, generator=gen, dtype=torch.float64)
+        lo, hi = self.joint_lower.cpu().double(), self.joint_upper.cpu().double()
+        poses = self._identity64().expand(KEYPOINT_SAMPLES, -1).clone()
+        poses[:, 9:] = lo + u * (hi - lo)
+        kp = keep_reachable_pairs(kp, centers_at(poses, kp.centers, kp.link), KEYPOINT_PAIR_MARGIN)
         return kp.to(self.dtype, self.device)
 
     def _identity64(self) -> Tensor:

@@ -31,6 +31,8 @@ class HandSpec:
         open_pose: canonical open joint configuration (rad, model joint order); ``None``
             means the midpoint of each joint's range clipped towards zero.
         num_tip_candidates, num_link_candidates, num_palm_candidates: Table II counts.
+        fit_primitives: the energy replaces each mesh collision geom by a fitted covering
+            box, capsule or cylinder (``hand/fitting.py``); MuJoCo keeps the mesh.
     """
 
     name: str
@@ -46,6 +48,7 @@ class HandSpec:
     num_tip_candidates: int = 96
     num_link_candidates: int = 16
     num_palm_candidates: int = 128
+    fit_primitives: bool = False
 
 
 # The paper's Allegro links (DexGraspNet URDF numbering) map to Menagerie bodies as:
@@ -86,6 +89,7 @@ LEAP_RIGHT = HandSpec(
     tip_bodies=("if_ds", "mf_ds", "rf_ds", "th_ds"),
     finger_link_bodies=("if_px", "if_md", "mf_px", "mf_md", "rf_px", "rf_md", "th_px"),
     tip_mode="surface",
+    fit_primitives=True,
 )
 
 SHADOW_RIGHT = HandSpec(
@@ -109,6 +113,7 @@ SHADOW_RIGHT = HandSpec(
         "rh_thmiddle",
     ),
     tip_mode="surface",
+    fit_primitives=True,
 )
 
 HANDS: dict[str, HandSpec] = {s.name: s for s in (ALLEGRO_RIGHT, LEAP_RIGHT, SHADOW_RIGHT)}
