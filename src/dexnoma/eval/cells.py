@@ -263,15 +263,9 @@ class ObjectRun:
             record["predicted"] = self._predicted(method, d, plans, chosen, rolls)
         outcome = PushOutcome(plans, terms, scores, chosen, traj, results[0], timings)
         summary = outcome.summary()
-        record.update(
-            num_candidates=summary["num_candidates"],
-            num_feasible=summary["num_feasible"],
-            infeasible_reasons=summary["infeasible_reasons"],
-            chosen=summary["chosen"],
-            chosen_score=summary["chosen_score"],
-            chosen_terms=summary["chosen_terms"],
-            feasible=chosen is not None,
-        )
+        keys = ("num_candidates", "num_feasible", "infeasible_reasons", "chosen")
+        record.update({k: summary[k] for k in (*keys, "chosen_score", "chosen_terms")})
+        record["feasible"] = chosen is not None
         record["trials"] = [
             trial_dict(i, pl, r, w)
             for i, (pl, r, w) in enumerate(zip(placements, results, worlds, strict=True))
