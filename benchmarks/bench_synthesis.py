@@ -31,6 +31,7 @@ import torch
 from dexnoma.hand import load_hand
 from dexnoma.objects.normalize import normalize_mesh
 from dexnoma.objects.procedural import make_object
+from dexnoma.synthesis import penetration
 from dexnoma.synthesis.energy import Energy
 from dexnoma.synthesis.init import push_init
 from dexnoma.synthesis.optimizer import OptimizerConfig, optimize
@@ -133,7 +134,8 @@ def _parts(energy: Energy, hand, geometry, p):
 
     def sdf_with():
         hp = hand_points(*frames())
-        torch.autograd.grad(geometry.sdf(hp).sum(), p)
+        e = penetration.hand_in_object(geometry.sdf, hp, energy.inside_box)
+        torch.autograd.grad(e.sum() + hp.sum(), p)
 
     def sdf_without():
         hp = hand_points(*frames())
@@ -141,7 +143,9 @@ def _parts(energy: Energy, hand, geometry, p):
 
     def oih_with():
         rot, pos = frames()
-        depth = hand.penetration_depth(p, energy.object_points, rot, pos)
+        depth = penetration.object_in_hand(
+            hand.geom_set, energy.link_spheres, rot, pos, energy.object_points
+        )
         torch.autograd.grad(depth.sum() + rot.sum() + pos.sum(), p)
 
     def oih_without():

@@ -90,3 +90,20 @@ def test_contact_spread_and_palm_distance():
     assert terms.contact_spread(x, 0.02).item() == pytest.approx(0.01)
     palm = torch.zeros(1, 3, dtype=f64)
     assert terms.palm_to_contact(x, palm).item() == pytest.approx(0.11 / 3)
+
+
+def test_self_penetration_equals_dense_sum():
+    """The culled sum equals Σ over every listed pair, in value and gradient."""
+    gen = torch.Generator().manual_seed(0)
+    c = (0.05 * torch.rand(6, 40, 3, generator=gen, dtype=f64)).requires_grad_(True)
+    radii = 0.004 + 0.01 * torch.rand(40, generator=gen, dtype=f64)
+    pairs = torch.triu_indices(40, 40, offset=1).T[::3]
+    i, j = pairs[:, 0], pairs[:, 1]
+    dense = (radii[i] + radii[j] - (c[:, i] - c[:, j]).norm(dim=-1)).clamp_min(0).sum(-1)
+    culled = terms.self_penetration(c, radii, pairs)
+    assert (dense > 0).all() and dense.min() < dense.max()
+    torch.testing.assert_close(culled, dense, atol=1e-14, rtol=0)
+    w = torch.linspace(1, 2, 6, dtype=f64)
+    (g_dense,) = torch.autograd.grad((dense * w).sum(), c, retain_graph=True)
+    (g_culled,) = torch.autograd.grad((culled * w).sum(), c)
+    torch.testing.assert_close(g_culled, g_dense, atol=1e-12, rtol=0)

@@ -152,6 +152,15 @@ class ObjectSDF:
         return np.stack([self._origin, self._origin + self.spacing * (np.array(self.shape) - 1)])
 
     @property
+    def negative_box(self) -> np.ndarray:
+        """``(2, 3)`` box outside of which the field is non-negative: the cells with a
+        negative corner (empty box at the origin when no node is negative)."""
+        neg = np.argwhere(self._grid.detach().cpu().numpy() < 0)
+        if len(neg) == 0:
+            return np.stack([self._origin, self._origin])
+        return self._origin + self.spacing * np.stack([neg.min(0) - 1, neg.max(0) + 1])
+
+    @property
     def device(self) -> torch.device:
         return self._grid.device
 
@@ -210,9 +219,11 @@ class ObjectSDF:
 class _GridTensors:
     """A grid laid out for reading on one device and dtype.
 
-    ``corners``: ``(cells, 8)`` corner values per cell (corner ``(a, b, c)`` at column
+    ``corners``: ``(8, cells)`` corner values per cell (corner ``(a, b, c)`` in row
     ``4a + 2b + c``) when the grid has at most :data:`CORNER_TABLE_MAX_CELLS` cells, else the
-    flat node values with ``offsets (8,)``; ``strides (3,)`` turn a cell index into a row.
+    flat node values with ``offsets (8, 1)``; ``strides (3, 1)`` turn a cell index into a
+    column. Reads work on ``(3, N)`` and ``(8, N)`` arrays: every step is a contiguous
+    elementwise operation.
     """
 
     def __init__(self, corners, offsets, strides, lo, spacing, upper, cell_max):
@@ -225,21 +236,21 @@ class _GridTensors:
         nx, ny, nz = g.shape
         if (nx - 1) * (ny - 1) * (nz - 1) <= CORNER_TABLE_MAX_CELLS:
             cells = g.unfold(0, 2, 1).unfold(1, 2, 1).unfold(2, 2, 1)  # (cx, cy, cz, 2, 2, 2)
-            corners, offsets = cells.reshape(-1, 8).contiguous(), None
+            corners, offsets = cells.reshape(-1, 8).T.contiguous(), None
             strides = [(ny - 1) * (nz - 1), nz - 1, 1]
         else:
             corners = g.reshape(-1)
             strides = [ny * nz, nz, 1]
             offsets = torch.tensor(
-                [a * strides[0] + b * nz + c for a in (0, 1) for b in (0, 1) for c in (0, 1)],
+                [[a * strides[0] + b * nz + c] for a in (0, 1) for b in (0, 1) for c in (0, 1)],
                 device=device,
             )
-        n = torch.tensor(g.shape, dtype=dtype, device=device)
+        n = torch.tensor(g.shape, dtype=dtype, device=device)[:, None]
         return cls(
             corners,
             offsets,
-            torch.tensor(strides, device=device),
-            torch.as_tensor(sdf._origin, dtype=dtype, device=device),
+            torch.tensor(strides, device=device)[:, None],
+            torch.as_tensor(sdf._origin, dtype=dtype, device=device)[:, None],
             sdf.spacing,
             n - 1,
             n - 2,
@@ -247,36 +258,34 @@ class _GridTensors:
 
     def read(self, points: Tensor, with_grad: bool = True) -> tuple[Tensor, Tensor | None]:
         """Value ``(...)`` and gradient ``(..., 3)`` (or ``None``) at points ``(..., 3)``."""
-        p = points.reshape(-1, 3)
-        u = (p - self.lo) / self.spacing  # grid units
+        u = (points.reshape(-1, 3).T - self.lo) / self.spacing  # (3, N), grid units
         uc = torch.minimum(torch.maximum(u, torch.zeros_like(self.upper)), self.upper)
         cell = torch.minimum(uc.floor(), self.cell_max)
-        t = uc - cell  # (N, 3) in [0, 1]; NaN stays NaN
-        row = (torch.nan_to_num(cell).long() * self.strides).sum(-1)
+        t = uc - cell  # (3, N) in [0, 1]; NaN stays NaN
+        col = (torch.nan_to_num(cell).long() * self.strides).sum(0)
         if self.offsets is None:
-            c = self.corners.index_select(0, row)
+            c = self.corners.index_select(1, col)  # (8, N)
         else:
-            c = self.corners[row[:, None] + self.offsets]
-        c = c.view(-1, 2, 2, 2)  # [x][y][z]
-        tx, ty, tz = t[:, 0], t[:, 1], t[:, 2]
-        dz = c[..., 1] - c[..., 0]  # (N, 2, 2)
-        e = c[..., 0] + tz[:, None, None] * dz  # interpolated along z
-        dy = e[..., 1] - e[..., 0]  # (N, 2)
-        f = e[..., 0] + ty[:, None] * dy  # and along y
-        dx = f[:, 1] - f[:, 0]
-        value = f[:, 0] + tx * dx
+            c = self.corners[col + self.offsets]
+        tx, ty, tz = t[0], t[1], t[2]
+        dz = c[1::2] - c[0::2]  # (4, N), rows (x, y) = 00, 01, 10, 11
+        e = torch.addcmul(c[0::2], tz, dz)  # interpolated along z
+        dy = e[1::2] - e[0::2]  # (2, N), rows x = 0, 1
+        f = torch.addcmul(e[0::2], ty, dy)  # and along y
+        dx = f[1] - f[0]
+        value = torch.addcmul(f[0], tx, dx)
         r = (u - uc) * self.spacing  # outside the box: offset from the clamped point
-        dist = torch.linalg.vector_norm(r, dim=-1)
+        dist = torch.linalg.vector_norm(r, dim=0)
         value = (value + dist).reshape(points.shape[:-1])
         if not with_grad:
             return value, None
-        gz = dz[..., 0] + ty[:, None] * (dz[..., 1] - dz[..., 0])
+        gz = torch.addcmul(dz[0::2], ty, dz[1::2] - dz[0::2])  # (2, N)
         grad = torch.stack(
-            [dx, dy[:, 0] + tx * (dy[:, 1] - dy[:, 0]), gz[:, 0] + tx * (gz[:, 1] - gz[:, 0])], -1
+            [dx, torch.addcmul(dy[0], tx, dy[1] - dy[0]), torch.addcmul(gz[0], tx, gz[1] - gz[0])]
         )
-        grad = torch.where(u == uc, grad / self.spacing, 0.0)  # clamped axes: no gradient
-        grad = grad + r / dist.clamp_min(torch.finfo(r.dtype).tiny)[:, None]
-        return value, grad.reshape(points.shape)
+        grad = grad * ((u == uc) / self.spacing)  # clamped axes: no gradient
+        grad = torch.addcmul(grad, r, dist.clamp_min(torch.finfo(r.dtype).tiny).reciprocal())
+        return value, grad.T.reshape(points.shape)
 
 
 class TrilinearSDF(torch.autograd.Function):

@@ -17,7 +17,7 @@ import torch
 from torch import Tensor
 
 from dexnoma.hand.model import HandModel
-from dexnoma.synthesis import terms
+from dexnoma.synthesis import penetration, terms
 
 SDFFn = Callable[[Tensor], Tensor]
 """Signed distance to the object (positive outside), ``(..., 3) → (...)``, differentiable."""
@@ -62,12 +62,14 @@ class ObjectGeometry:
     """What the energy needs of an object, in the object frame.
 
     ``sdf``: signed distance (positive outside); ``surface_points (P, 3)``;
-    ``center (3,)``: torque reference (centre of mass).
+    ``center (3,)``: torque reference (centre of mass); ``inside_box (2, 3)``: optional
+    box outside of which ``sdf`` is non-negative (hand points outside it are not read).
     """
 
     sdf: SDFFn
     surface_points: Tensor
     center: Tensor
+    inside_box: Tensor | None = None
 
 
 TERM_NAMES = (
@@ -127,6 +129,10 @@ class Energy:
         pick = torch.randperm(n_obj, generator=gen)[: config.num_object_points]
         self.object_points = obj.surface_points[pick].to(hand.dtype)
         self.palm_center_local = _palm_center(hand)
+        self.link_spheres = penetration.LinkSpheres.from_geoms(hand.geom_set)
+        self.keypoint_pairs = penetration.KeypointPairs.from_keypoints(self.keypoints)
+        box = obj.inside_box
+        self.inside_box = None if box is None else box.to(hand.dtype)
 
     def terms(self, pose: Tensor, contact_idx: Tensor) -> dict[str, Tensor]:
         """Every term, unweighted, ``{name: (B,)}``."""
@@ -145,12 +151,12 @@ class Energy:
             "fc": terms.force_closure(x, n_contact, self.obj.center.to(x)),
             "dis": terms.contact_distance(d_contact, cfg.standoff),
             "joints": terms.joint_limits(pose[:, 9:], hand.joint_lower, hand.joint_upper),
-            "pen_hand_in_object": terms.hand_in_object(self.obj.sdf(hp)),
-            "pen_object_in_hand": hand.penetration_depth(pose, self.object_points, rot, pos).sum(
-                -1
+            "pen_hand_in_object": penetration.hand_in_object(self.obj.sdf, hp, self.inside_box),
+            "pen_object_in_hand": penetration.object_in_hand(
+                hand.geom_set, self.link_spheres, rot, pos, self.object_points
             ),
             "tpen": terms.table_penetration(hp[..., 2]),
-            "spen": terms.self_penetration(kp, self.keypoints.radii, self.keypoints.pairs),
+            "spen": self.keypoint_pairs.penetration(kp, rot, pos),
             "ff": terms.contact_spread(x, cfg.contact_min_separation),
             "fp": terms.palm_to_contact(x, palm_center),
         }

@@ -61,15 +61,23 @@ def table_penetration(hand_points_z: Tensor, table_z: float = 0.0) -> Tensor:
 def self_penetration(centers: Tensor, radii: Tensor, pairs: Tensor) -> Tensor:
     """E_spen = Σ_pairs max(0, r_i + r_j − ‖c_i − c_j‖).
 
-    ``centers (B, K, 3)``, ``radii (K,)``, ``pairs (M, 2)`` → ``(B,)``. Computed densely
-    with ``cdist`` and a pair mask: faster forward and backward than gathering M pairs.
+    ``centers (B, K, 3)``, ``radii (K,)``, ``pairs (M, 2)`` → ``(B,)``. Only pairs closer
+    than their reach contribute: they are found without gradients from all squared
+    distances at once (one batched matmul), and only those are evaluated exactly; the
+    sum equals the dense one (a pair at or beyond its reach adds 0 and no gradient).
     """
-    k = centers.shape[1]
-    mask = torch.zeros(k, k, dtype=centers.dtype, device=centers.device)
-    mask[pairs[:, 0], pairs[:, 1]] = 1.0
-    reach = radii[:, None] + radii[None, :]
-    gap = torch.cdist(centers, centers)
-    return ((reach - gap).clamp_min(0) * mask).sum(dim=(-1, -2))
+    b, k = centers.shape[:2]
+    reach = radii[pairs[:, 0]] + radii[pairs[:, 1]]  # (M,)
+    with torch.no_grad():
+        limit = centers.new_full((k, k), -1.0)  # never reached by a squared distance
+        limit[pairs[:, 0], pairs[:, 1]] = (reach + 1e-6).square()
+        sq = centers.square().sum(-1)
+        d2 = torch.baddbmm(sq[:, :, None] + sq[:, None, :], centers, centers.mT, alpha=-2)
+        pose, i, j = torch.nonzero(d2 < limit, as_tuple=True)
+    if pose.numel() == 0:
+        return centers.sum((1, 2)) * 0  # keep the graph connected
+    gap = (centers[pose, i] - centers[pose, j]).norm(dim=-1)
+    return centers.new_zeros(b).index_add(0, pose, (radii[i] + radii[j] - gap).clamp_min(0))
 
 
 def direction(palm_normal: Tensor, u_dir: Tensor) -> Tensor:

@@ -1,0 +1,188 @@
+"""The two hand–object penetration terms, evaluated only where they can be non-zero.
+
+Both terms are sums of ``max(0, −d)``; a point whose distance is surely positive adds
+nothing to the value or the gradient, so it is culled without gradients first and only
+the rest is evaluated exactly and differentiably. The results equal the dense sums
+(``terms.hand_in_object`` / ``terms.object_in_hand`` on every point; tested).
+
+- Hand in object: hand points outside the box where the object's SDF can be negative
+  (``ObjectGeometry.inside_box``) are dropped before the SDF read.
+- Object in hand: object points are tested against one bounding sphere per hand link
+  (enclosing the spheres around its collision geoms' boxes); only (pose, point, geom)
+  triples whose point lies in the geom's link sphere are evaluated with the hand's
+  analytic primitive SDF (``dexnoma.hand.geoms.pair_sdf``).
+
+Shapes: ``B`` poses, ``P`` points, ``L`` links, ``G`` geoms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from dexnoma.hand.geoms import GeomSet, pair_sdf
+
+
+def hand_in_object(sdf, points: Tensor, inside_box: Tensor | None) -> Tensor:
+    """Σ_p max(0, −d_obj(p)) over hand points ``(B, P, 3)`` → ``(B,)``.
+
+    ``inside_box (2, 3)``: lower and upper corners of a box outside of which ``sdf`` is
+    non-negative, or ``None`` (then every point is read).
+    """
+    b, p = points.shape[:2]
+    if inside_box is None:
+        return (-sdf(points)).clamp_min(0).sum(-1)
+    flat = points.reshape(-1, 3)
+    with torch.no_grad():
+        keep = ((flat > inside_box[0]) & (flat < inside_box[1])).all(-1).nonzero().flatten()
+    depth = (-sdf(flat.index_select(0, keep))).clamp_min(0)
+    return points.new_zeros(b).index_add(0, keep // p, depth)
+
+
+@dataclass(frozen=True)
+class LinkSpheres:
+    """One bounding sphere per link that has collision geoms.
+
+    ``link (K,)`` link indices, ``center (K, 3)`` in link frames, ``radius (K,)``;
+    ``geoms (K, M)`` the geoms of each link, padded with ``-1``.
+    """
+
+    link: Tensor
+    center: Tensor
+    radius: Tensor
+    geoms: Tensor
+
+    @classmethod
+    def from_geoms(cls, geoms: GeomSet) -> LinkSpheres:
+        """Spheres around each geom's local bounding box, then one sphere per link around
+        those (centred on the middle of their extent)."""
+        g_radius = geoms.bounding_half_extents.norm(dim=-1)  # (G,)
+        links = torch.unique(geoms.link)
+        members = [torch.nonzero(geoms.link == k).flatten() for k in links.tolist()]
+        centers, radii = [], []
+        for m in members:
+            lo = (geoms.pos[m] - g_radius[m, None]).min(0).values
+            hi = (geoms.pos[m] + g_radius[m, None]).max(0).values
+            c = (lo + hi) / 2
+            centers.append(c)
+            radii.append(((geoms.pos[m] - c).norm(dim=-1) + g_radius[m]).max())
+        width = max(len(m) for m in members)
+        table = torch.full((len(members), width), -1, dtype=torch.long, device=links.device)
+        for i, m in enumerate(members):
+            table[i, : len(m)] = m
+        return cls(links, torch.stack(centers), torch.stack(radii), table)
+
+    def to(self, dtype=None, device=None) -> LinkSpheres:
+        return LinkSpheres(
+            self.link.to(device),
+            self.center.to(dtype=dtype, device=device),
+            self.radius.to(dtype=dtype, device=device),
+            self.geoms.to(device),
+        )
+
+
+def object_in_hand(
+    geoms: GeomSet, spheres: LinkSpheres, link_rot: Tensor, link_pos: Tensor, points: Tensor
+) -> Tensor:
+    """Σ_p max(0, −d_hand(p)) over object points ``(P, 3)`` → ``(B,)``, where ``d_hand``
+    is the hand's signed distance (min over geoms; per point the deepest geom counts).
+
+    ``link_rot (B, L, 3, 3)``, ``link_pos (B, L, 3)`` from forward kinematics.
+    """
+    n_b, n_p = link_rot.shape[0], points.shape[0]
+    with torch.no_grad():
+        rot_l = link_rot.index_select(1, spheres.link)  # (B, K, 3, 3)
+        c = (rot_l @ spheres.center[..., None]).squeeze(-1) + link_pos.index_select(1, spheres.link)
+        c = c.reshape(-1, 3)  # (B K, 3)
+        # |p|² − 2 c·p < R² − |c|²  ⇔  |p − c| < R: one matmul and one comparison
+        lhs = torch.addmm(points.square().sum(-1)[None], c, points.T, alpha=-2)
+        rhs = spheres.radius.repeat(n_b).square() - c.square().sum(-1)
+        bk, p = torch.nonzero(lhs < rhs[:, None], as_tuple=True)
+        b, k = bk // len(spheres.link), bk % len(spheres.link)
+        g = spheres.geoms[k]  # (N, M)
+        slot = torch.nonzero(g >= 0, as_tuple=True)
+        b, p, g = b[slot[0]], p[slot[0]], g[slot]
+    if b.numel() == 0:
+        return link_pos.sum((1, 2)) * 0  # keep the graph connected
+    link = geoms.link[g]
+    rot_b = link_rot[b, link] @ geoms.rot[g]  # (N, 3, 3) geom frames
+    pos_b = link_pos[b, link] + (link_rot[b, link] @ geoms.pos[g][..., None]).squeeze(-1)
+    local = ((points[p] - pos_b)[:, None, :] @ rot_b).squeeze(1)
+    depth = (-pair_sdf(local, geoms.kind_code[g], geoms.size[g])).clamp_min(0)
+    deepest = points.new_zeros(n_b * n_p).scatter_reduce(
+        0, b * n_p + p, depth, reduce="amax", include_self=True
+    )
+    return deepest.view(n_b, n_p).sum(-1)
+
+
+@dataclass(frozen=True)
+class KeypointPairs:
+    """Self-penetration keypoint pairs grouped by link pair, for culling by link spheres.
+
+    ``link (K,)`` links that have keypoints, ``center (K, 3)`` (link frames) and
+    ``radius (K,)`` of a sphere around each link's keypoint spheres; ``link_pairs (U, 2)``
+    rows of ``link`` that have keypoint pairs, ``members (U, W)`` those pairs' indices
+    into ``pairs (M, 2)``, padded with ``-1``; ``radii (Kp,)`` of the keypoints.
+    """
+
+    link: Tensor
+    center: Tensor
+    radius: Tensor
+    link_pairs: Tensor
+    members: Tensor
+    pairs: Tensor
+    radii: Tensor
+
+    @classmethod
+    def from_keypoints(cls, kp) -> KeypointPairs:
+        """From :class:`dexnoma.hand.keypoints.SelfPenetrationKeypoints`."""
+        links = torch.unique(kp.link)
+        row = torch.full((int(links.max()) + 1,), -1, dtype=torch.long, device=links.device)
+        row[links] = torch.arange(len(links), device=links.device)
+        centers, radii = [], []
+        for k in links.tolist():
+            m = kp.link == k
+            lo = (kp.centers[m] - kp.radii[m, None]).min(0).values
+            hi = (kp.centers[m] + kp.radii[m, None]).max(0).values
+            c = (lo + hi) / 2
+            centers.append(c)
+            radii.append(((kp.centers[m] - c).norm(dim=-1) + kp.radii[m]).max())
+        pair_links = row[kp.link[kp.pairs]]  # (M, 2)
+        link_pairs, which = torch.unique(pair_links, dim=0, return_inverse=True)
+        order = torch.argsort(which, stable=True)
+        counts = torch.bincount(which, minlength=len(link_pairs))
+        members = torch.full((len(link_pairs), int(counts.max())), -1, dtype=torch.long)
+        start = torch.cumsum(counts, 0) - counts
+        slot = torch.arange(len(which)) - start[which[order]]
+        members[which[order], slot] = order
+        return cls(
+            links,
+            torch.stack(centers),
+            torch.stack(radii),
+            link_pairs,
+            members.to(links.device),
+            kp.pairs,
+            kp.radii,
+        )
+
+    def penetration(self, centers: Tensor, link_rot: Tensor, link_pos: Tensor) -> Tensor:
+        """E_spen ``(B,)`` for keypoint centres ``(B, Kp, 3)`` in the pose frame; equal to
+        ``terms.self_penetration(centers, radii, pairs)``: a pair whose spheres overlap lies
+        in a link pair whose spheres overlap, and only those pairs are evaluated."""
+        with torch.no_grad():
+            rot = link_rot.index_select(1, self.link)
+            c = (rot @ self.center[..., None]).squeeze(-1) + link_pos.index_select(1, self.link)
+            a, b = self.link_pairs[:, 0], self.link_pairs[:, 1]
+            gap = (c[:, a] - c[:, b]).norm(dim=-1)  # (B, U)
+            pose, u = torch.nonzero(gap <= self.radius[a] + self.radius[b] + 1e-6, as_tuple=True)
+            m = self.members[u]
+            slot = torch.nonzero(m >= 0, as_tuple=True)
+            pose, m = pose[slot[0]], m[slot]
+        if pose.numel() == 0:
+            return centers.sum((1, 2)) * 0  # keep the graph connected
+        i, j = self.pairs[m, 0], self.pairs[m, 1]
+        gap = (centers[pose, i] - centers[pose, j]).norm(dim=-1)
+        depth = (self.radii[i] + self.radii[j] - gap).clamp_min(0)
+        return centers.new_zeros(centers.shape[0]).index_add(0, pose, depth)
