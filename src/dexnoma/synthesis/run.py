@@ -13,6 +13,7 @@ differs from push only in where the robot stands, which matters at the planning 
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -86,7 +87,9 @@ class SynthesisConfig:
 @dataclass
 class SynthesisResult:
     """``poses (n, D)`` float32 in the object frame, ``energy (n,)``, ``terms {name: (n,)}``,
-    ``contact_idx (n, k)``, mean-energy and acceptance histories per batch."""
+    ``contact_idx (n, k)``, mean-energy and acceptance histories per batch; ``seconds``:
+    the optimiser alone; ``setup_seconds``: the object geometry (collision mesh, SDF grid,
+    surface samples)."""
 
     poses: np.ndarray
     energy: np.ndarray
@@ -97,6 +100,7 @@ class SynthesisResult:
     acceptance_history: list[list[float]]
     seconds: float
     config: SynthesisConfig
+    setup_seconds: float = 0.0
 
 
 def collision_mesh(mesh: trimesh.Trimesh, parts) -> trimesh.Trimesh:
@@ -135,6 +139,7 @@ def object_geometry(
         sdf=sdf.query,
         surface_points=torch.as_tensor(points, dtype=dtype, device=device),
         center=torch.as_tensor(np.asarray(center), dtype=dtype, device=device),
+        inside_box=torch.as_tensor(sdf.negative_box, dtype=dtype, device=device),
     )
 
 
@@ -155,6 +160,7 @@ def synthesize(
     config.validate()
     dtype = getattr(torch, config.dtype)
     hand = (hand or load_hand(config.hand)).to(dtype, config.device)
+    t_setup = time.perf_counter()
     geometry = object_geometry(
         collision_mesh(mesh, collision_parts),
         dtype,
@@ -162,6 +168,7 @@ def synthesize(
         config.sdf_resolution,
         seed=config.seed,
     )
+    setup_seconds = time.perf_counter() - t_setup
     u = torch.tensor(push_direction(config.direction), dtype=dtype, device=config.device)
     energy = Energy(
         hand,
@@ -196,6 +203,7 @@ def synthesize(
         energy_history=[r.energy_history for r in batches],
         acceptance_history=[r.acceptance_history for r in batches],
         seconds=sum(r.seconds for r in batches),
+        setup_seconds=setup_seconds,
         config=config,
     )
 
