@@ -43,6 +43,8 @@ def test_synthesize_writes_a_pose_file(menagerie_root, box_path, tmp_path, capsy
     assert summary["num_poses"] == 6 and summary["task"] == "push"
     assert summary["energy_mean"] < summary["energy_initial_mean"]
     assert summary["pose_iterations_per_second"] > 0
+    parts = summary["setup_seconds_decomposition"] + summary["setup_seconds_sdf_and_sampling"]
+    assert summary["setup_seconds"] == pytest.approx(parts, abs=2e-3) and parts > 0
     pf = load_poses(out)
     assert pf.poses.shape == (6, 25) and pf.frame == "object"
     assert pf.direction == (0.0, 1.0) and pf.task == "push"

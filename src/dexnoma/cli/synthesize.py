@@ -75,7 +75,9 @@ def run(args) -> int:
 
     from dexnoma.objects.decompose import convex_decomposition
 
+    t_parts = time.perf_counter()
     parts = convex_decomposition(mesh).parts  # cached; the geometry MuJoCo will collide with
+    decomposition_seconds = time.perf_counter() - t_parts
     from dexnoma.hand.model import load_hand
 
     hand = load_hand(args.hand)
@@ -126,6 +128,9 @@ def run(args) -> int:
         "pose_iterations_per_second": round(
             len(result.poses) * args.iters / max(result.seconds, 1e-9), 1
         ),
+        "setup_seconds": round(decomposition_seconds + result.setup_seconds, 3),
+        "setup_seconds_decomposition": round(decomposition_seconds, 3),
+        "setup_seconds_sdf_and_sampling": round(result.setup_seconds, 3),
         "energy_mean": float(np.mean(result.energy)),
         "energy_median": float(np.median(result.energy)),
         "energy_min": float(np.min(result.energy)),
