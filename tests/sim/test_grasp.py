@@ -3,8 +3,6 @@ holds under both; the same wrist with the fingers open, or away from the box, fa
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from grasp_fixtures import pinch_box
@@ -16,7 +14,7 @@ from dexnoma.sim.dexgraspbench import (
     dgb_trial,
     grasp_stages,
 )
-from dexnoma.sim.dexgraspbench_metrics import dgb_metrics, scene_contacts
+from dexnoma.sim.dexgraspbench_metrics import dgb_metrics
 from dexnoma.sim.grasp import (
     closing_targets,
     force_scene_config,
@@ -24,6 +22,7 @@ from dexnoma.sim.grasp import (
     grasp_scene_config,
     lift_trial,
     opened_joints,
+    scene_contacts,
 )
 from dexnoma.sim.scene import SceneConfig, build_scene
 
@@ -69,27 +68,29 @@ def test_pinch_box_touches_with_the_tips_only(pinch):
     assert box.bounds[0, 2] == 0.0 and 0.03 < box.extents.min() < 0.06
 
 
-def test_opening_and_closing_move_along_the_open_path(box_scene, pinch):
+def test_opening_backs_the_near_fingers_off_and_closing_mirrors_it(pinch):
     box, pose, _ = pinch
     scene = build_scene(box, [box])
     data = scene.make_data()
     q = pose[9:]
     opened = opened_joints(scene, data, pose, 0.01, 0.02)
-    q_open = np.asarray(scene.hand.open_pose)
     moved = np.abs(opened - q) > 1e-9
     assert moved[[1, 5, 13]].all() and not moved[8:12].any()  # the ring finger is far
-    # each moved joint lies between the grasp and the open pose
-    lam = (opened - q)[moved] / (q_open - q)[moved]
-    assert ((lam > 0) & (lam <= 1)).all()
     pre = pose.copy()
     pre[9:] = opened
+    for f in (0.0, 0.25, 0.5, 0.75):  # the line from the pre-grasp to the grasp is clear
+        mid = pose.copy()
+        mid[9:] = (1 - f) * opened + f * q
+        scene.reset(data, mid)
+        ho, _ = scene_contacts(scene, data, margin=0.05)
+        assert min(c.dist for c in ho) > (1 - f) * 0.01 - 2e-3
     scene.reset(data, pre)
     ho, _ = scene_contacts(scene, data, margin=0.05)
     assert min(c.dist for c in ho) == pytest.approx(0.01, abs=1e-3)
     scene.reset(data, pose)
-    targets = closing_targets(scene, data, dataclasses.replace(_ours(), close_margin=0.005))
-    assert np.allclose(targets[moved], np.clip(2 * q - opened_joints(
-        scene, data, pose, 0.005, 0.01), *scene.ctrl_range.T)[moved])  # fmt: skip
+    targets = closing_targets(scene, data, _ours())
+    half = opened_joints(scene, data, pose, 0.005, 0.01)
+    assert np.allclose(targets, np.clip(2 * q - half, *scene.ctrl_range.T))
 
 
 def _ours():

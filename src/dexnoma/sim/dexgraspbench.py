@@ -40,7 +40,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from dexnoma.assets import compile_spec, load_robot_spec
 from dexnoma.errors import ConfigError
 from dexnoma.hand.spec import get_hand_spec
-from dexnoma.sim.grasp import opened_joints
+from dexnoma.sim.grasp import opened_joints, scene_contacts
 from dexnoma.sim.scene import (
     HAND_PREFIX,
     MOCAP_BODY,
@@ -258,8 +258,6 @@ def dgb_trial(
     or hand–hand). Reasons: ``ok``, ``penetration_object``, ``penetration_self``,
     ``slipped``, ``numerical_*``.
     """
-    from dexnoma.sim.dexgraspbench_metrics import scene_contacts
-
     config = DexGraspBenchConfig() if config is None else config
     t0 = time.perf_counter()
     res = TrialResult(success=False, reason="ok")

@@ -26,8 +26,8 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from dexnoma.sim.grasp import finger_chains
-from dexnoma.sim.scene import ROLE_HAND, ROLE_OBJECT, Scene
+from dexnoma.sim.grasp import finger_chains, scene_contacts
+from dexnoma.sim.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -40,51 +40,6 @@ class DgbMetricConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-@dataclass(frozen=True)
-class Contact:
-    """One MuJoCo contact: ``dist`` (m, negative inside), ``pos (3,)``, ``normal (3,)``
-    from the hand into the object (hand–hand: MuJoCo's frame), ``hand_body``,
-    ``other_body`` (model body ids)."""
-
-    dist: float
-    pos: np.ndarray
-    normal: np.ndarray
-    hand_body: int
-    other_body: int
-
-
-def scene_contacts(
-    scene: Scene, data: mujoco.MjData, margin: float = 0.0
-) -> tuple[list[Contact], list[Contact]]:
-    """Hand–object and hand–hand contacts of the state in ``data`` (re-run ``mj_forward``
-    with the object geoms' margin and gap at ``margin``; restored afterwards)."""
-    m = scene.model
-    obj_g = np.where(scene.geom_role == ROLE_OBJECT)[0]
-    old_margin, old_gap = m.geom_margin[obj_g].copy(), m.geom_gap[obj_g].copy()
-    m.geom_margin[obj_g] = margin
-    m.geom_gap[obj_g] = margin
-    try:
-        mujoco.mj_forward(m, data)
-        ho, hh = [], []
-        for k in range(data.ncon):
-            c = data.contact[k]
-            g1, g2 = int(c.geom[0]), int(c.geom[1])
-            r1, r2 = scene.geom_role[g1], scene.geom_role[g2]
-            b1, b2 = int(m.geom_bodyid[g1]), int(m.geom_bodyid[g2])
-            normal = np.array(c.frame[:3])  # from geom1 to geom2
-            if r1 == ROLE_HAND and r2 == ROLE_OBJECT:
-                ho.append(Contact(float(c.dist), np.array(c.pos), normal, b1, b2))
-            elif r2 == ROLE_HAND and r1 == ROLE_OBJECT:
-                ho.append(Contact(float(c.dist), np.array(c.pos), -normal, b2, b1))
-            elif r1 == ROLE_HAND and r2 == ROLE_HAND:
-                hh.append(Contact(float(c.dist), np.array(c.pos), normal, b1, b2))
-    finally:
-        m.geom_margin[obj_g] = old_margin
-        m.geom_gap[obj_g] = old_gap
-        mujoco.mj_forward(m, data)
-    return ho, hh
 
 
 def dgb_metrics(

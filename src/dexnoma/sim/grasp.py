@@ -1,10 +1,10 @@
 """Grasp tests: DexGraspNet-style external forces and a 0.2 m lift.
 
 Both start at the grasp pose and squeeze: the finger targets ramp over ``close_time``
-from the pose's joints to ``closing_targets`` = ``2 q − q_open``, where ``q_open`` opens
-every finger within ``contact_search`` of the object towards the hand's open pose until
-it is ``close_margin`` clear (``opened_joints``), so the squeeze closes about as far
-along the same joint path (DexGraspBench's squeeze, ``sim/dexgraspbench.py``).
+from the pose's joints to ``closing_targets`` = ``2 q − q_open``, where ``q_open`` backs
+every finger within ``contact_search`` of the object ``close_margin`` off it along its
+steepest joint-space retreat (``opened_joints``), so the squeeze closes about as far
+along the same joint line (DexGraspBench's squeeze, ``sim/dexgraspbench.py``).
 
 - force test (``force_trial``, a scene without table and gravity, ``force_scene_config``):
   for each of ±x, ±y, ±z separately, settle ``settle_time`` (closing) then apply
@@ -65,6 +65,51 @@ def force_scene_config(config: SceneConfig) -> SceneConfig:
     return dataclasses.replace(grasp_scene_config(config), table=False, gravity=(0.0, 0.0, 0.0))
 
 
+@dataclass(frozen=True)
+class Contact:
+    """One MuJoCo contact: ``dist`` (m, negative inside), ``pos (3,)``, ``normal (3,)``
+    from the hand into the object (hand–hand: MuJoCo's frame), ``hand_body``,
+    ``other_body`` (model body ids)."""
+
+    dist: float
+    pos: np.ndarray
+    normal: np.ndarray
+    hand_body: int
+    other_body: int
+
+
+def scene_contacts(
+    scene: Scene, data: mujoco.MjData, margin: float = 0.0
+) -> tuple[list[Contact], list[Contact]]:
+    """Hand–object and hand–hand contacts of the state in ``data`` (re-run ``mj_forward``
+    with the object geoms' margin and gap at ``margin``; restored afterwards)."""
+    m = scene.model
+    obj_g = np.where(scene.geom_role == ROLE_OBJECT)[0]
+    old_margin, old_gap = m.geom_margin[obj_g].copy(), m.geom_gap[obj_g].copy()
+    m.geom_margin[obj_g] = margin
+    m.geom_gap[obj_g] = margin
+    try:
+        mujoco.mj_forward(m, data)
+        ho, hh = [], []
+        for k in range(data.ncon):
+            c = data.contact[k]
+            g1, g2 = int(c.geom[0]), int(c.geom[1])
+            r1, r2 = scene.geom_role[g1], scene.geom_role[g2]
+            b1, b2 = int(m.geom_bodyid[g1]), int(m.geom_bodyid[g2])
+            normal = np.array(c.frame[:3])  # from geom1 to geom2
+            if r1 == ROLE_HAND and r2 == ROLE_OBJECT:
+                ho.append(Contact(float(c.dist), np.array(c.pos), normal, b1, b2))
+            elif r2 == ROLE_HAND and r1 == ROLE_OBJECT:
+                ho.append(Contact(float(c.dist), np.array(c.pos), -normal, b2, b1))
+            elif r1 == ROLE_HAND and r2 == ROLE_HAND:
+                hh.append(Contact(float(c.dist), np.array(c.pos), normal, b1, b2))
+    finally:
+        m.geom_margin[obj_g] = old_margin
+        m.geom_gap[obj_g] = old_gap
+        mujoco.mj_forward(m, data)
+    return ho, hh
+
+
 def finger_chains(scene: Scene) -> list[np.ndarray]:
     """Per fingertip of the hand spec, the body ids of its finger (the tip up to, not
     including, the palm body), tip first."""
@@ -83,9 +128,9 @@ def finger_chains(scene: Scene) -> list[np.ndarray]:
 def closing_targets(scene: Scene, data: mujoco.MjData, config: GraspConfig) -> np.ndarray:
     """``(J,)`` finger targets that squeeze: ``2 q − q_open(close_margin)``.
 
-    ``q_open`` opens every finger within ``contact_search`` of the object until it is
-    ``close_margin`` clear (:func:`opened_joints`); mirroring it about the grasp closes the
-    fingers by about as much, along the same joint path (DexGraspBench's squeeze). Each
+    ``q_open`` backs every finger within ``contact_search`` of the object ``close_margin``
+    off it (:func:`opened_joints`); mirroring it about the grasp closes the fingers by
+    about as much, along the same joint line (DexGraspBench's squeeze). Each
     joint moves at most ``max_joint_step``; targets are clipped to the control range.
     ``data`` is left at the grasp pose.
     """
@@ -135,43 +180,64 @@ def opened_joints(
     distance: float,
     search: float,
     iterations: int = 12,
+    max_step: float = 1.0,
 ) -> np.ndarray:
-    """``(J,)`` joints of ``pose`` with each finger moved towards the open pose
-    (``q(λ) = q + λ (q_open − q)``, per finger the smallest ``λ ∈ [0, 1]``, by bisection)
-    until the finger is ``distance`` clear of the object; fingers farther than ``search``
-    stay. Leaves ``data`` at ``pose`` (after ``mj_forward``).
+    """``(J,)`` joints of ``pose`` with each finger backed ``distance`` off the object.
+
+    Per finger within ``search`` of the object: at its nearest MuJoCo contact ``p``
+    (found with the object's margin at ``search``; ``n`` the contact normal towards the
+    object), the joint direction of steepest retreat
+    ``u = −a / |a|``, ``a = nᵀ J_p`` (that finger's joints); the finger moves to
+    ``q + s u`` (clipped to the joint limits) with the smallest ``s ∈ [0, max_step]`` rad
+    (bisection) at which it is ``distance`` clear. Fingers farther than ``search`` stay.
+    Leaves ``data`` at ``pose`` (after ``mj_forward``). Changes the model's object margins
+    for a moment (``scene_contacts``): one scene per thread.
     """
     pose = np.asarray(pose, dtype=np.float64)
     q = pose[9:].copy()
-    lo, hi = scene.model.jnt_range[_finger_joints(scene)].T
-    q_open = np.clip(_open_pose(scene), lo, hi)
+    lo_q, hi_q = scene.model.jnt_range[_finger_joints(scene)].T
     out = q.copy()
     scene.reset(data, pose)
+    contacts, _ = scene_contacts(scene, data, margin=search)
     for chain, mask in zip(finger_chains(scene), _finger_joint_masks(scene), strict=True):
-        if finger_clearance(scene, data, chain, search) >= search:
+        u = _retreat_direction(scene, data, contacts, chain, mask)
+        if u is None:
             continue
 
-        def clear(lam: float, chain=chain, mask=mask) -> float:
-            data.qpos[scene.finger_qpos[mask]] = q[mask] + lam * (q_open[mask] - q[mask])
+        def moved(step: float, mask=mask, u=u) -> np.ndarray:
+            return np.clip(q[mask] + step * u, lo_q[mask], hi_q[mask])
+
+        def clear(step: float, chain=chain, mask=mask) -> float:
+            data.qpos[scene.finger_qpos[mask]] = moved(step)
             mujoco.mj_kinematics(scene.model, data)
             c = finger_clearance(scene, data, chain, distance + 1e-3)
             data.qpos[scene.finger_qpos[mask]] = q[mask]
             return c
 
-        lo, hi = 0.0, 1.0
+        lo, hi = 0.0, max_step
         if clear(hi) >= distance:
             for _ in range(iterations):
                 mid = 0.5 * (lo + hi)
                 lo, hi = (lo, mid) if clear(mid) >= distance else (mid, hi)
-        out[mask] = q[mask] + hi * (q_open[mask] - q[mask])
+        out[mask] = moved(hi)
     mujoco.mj_forward(scene.model, data)
     return out
 
 
-def _open_pose(scene: Scene) -> np.ndarray:
-    """The hand spec's open pose (zeros if it has none; ``HandModel.open_pose``)."""
-    n = len(scene.finger_qpos)
-    return np.zeros(n) if scene.hand.open_pose is None else np.asarray(scene.hand.open_pose)
+def _retreat_direction(scene: Scene, data, contacts, chain, mask) -> np.ndarray | None:
+    """Unit joint direction ``(mask.sum(),)`` moving the finger's nearest contact point
+    away from the object fastest (along MuJoCo's contact normal); ``None`` if the finger
+    has no contact in ``contacts`` (found within the search margin)."""
+    mine = [c for c in contacts if c.hand_body in set(chain.tolist())]
+    if not mine:
+        return None
+    c = min(mine, key=lambda c: c.dist)
+    m = scene.model
+    jacp = np.zeros((3, m.nv))
+    mujoco.mj_jac(m, data, jacp, None, c.pos, c.hand_body)
+    a = c.normal @ jacp[:, scene.finger_dof[mask]]
+    norm = float(np.linalg.norm(a))
+    return None if norm < 1e-9 else -a / norm
 
 
 def _start(scene, data, pose, config, res) -> np.ndarray | None:

@@ -32,55 +32,59 @@ def check_protocol(protocol: str) -> str:
     return protocol
 
 
+def _build(sim, kind: str) -> Scene:
+    cfg, hand = sim.config, sim.config.hand
+    if kind == "dexgraspbench":
+        return build_dgb_scene(sim.mesh, sim.parts, cfg.dexgraspbench, hand=hand)
+    scene_cfg = (force_scene_config if kind == "force" else grasp_scene_config)(cfg.scene)
+    return build_scene(sim.mesh, sim.parts, scene_cfg, hand=hand)
+
+
 def grasp_scene(sim, kind: str) -> Scene:
     """The object's ``"force"``, ``"lift"`` or ``"dexgraspbench"`` scene, built on first use
     and cached on ``sim`` (an ``ObjectSim``)."""
     cache = sim.__dict__.setdefault("_grasp_scenes", {})
     if kind not in cache:
-        cfg, hand = sim.config, sim.config.hand
-        if kind == "dexgraspbench":
-            cache[kind] = build_dgb_scene(sim.mesh, sim.parts, cfg.dexgraspbench, hand=hand)
-        else:
-            scene_cfg = (force_scene_config if kind == "force" else grasp_scene_config)(cfg.scene)
-            cache[kind] = build_scene(sim.mesh, sim.parts, scene_cfg, hand=hand)
+        cache[kind] = _build(sim, kind)
     return cache[kind]
 
 
-def _per_thread(scene: Scene):
+def _per_thread(sim, kind: str):
+    """``() -> (scene, data)`` of this thread: the grasp trials change a scene's object
+    margins for a moment (``sim.grasp.scene_contacts``), so threads do not share one."""
     local = threading.local()
 
-    def data():
-        d = getattr(local, "data", None)
-        if d is None:
-            d = local.data = scene.make_data()
-        return d
+    def get():
+        if getattr(local, "scene", None) is None:
+            local.scene = _build(sim, kind)
+            local.data = local.scene.make_data()
+        return local.scene, local.data
 
-    return data
+    return get
 
 
 def grasp_trial(sim):
     """A ``run_trials`` trial ``(scene, data, item) -> TrialResult`` of the configured
     protocol; ``item`` is a pose ``(D,)`` or ``(pose, pregrasp)``. The scene ``run_trials``
-    passes is not used (each protocol has its own)."""
+    passes is not used (each protocol has its own, one per thread)."""
     protocol = check_protocol(sim.config.grasp_protocol)
     if protocol == "dexgraspbench":
-        scene = grasp_scene(sim, "dexgraspbench")
-        data = _per_thread(scene)
+        dgb_scene = _per_thread(sim, "dexgraspbench")
 
         def dgb(_scene, _data, item) -> TrialResult:
             pose, pre = item if isinstance(item, tuple) else (item, None)
-            return dgb_trial(scene, data(), pose, sim.config.dexgraspbench, pre)
+            scene, data = dgb_scene()
+            return dgb_trial(scene, data, pose, sim.config.dexgraspbench, pre)
 
         return dgb
-    force_scene, lift_scene = grasp_scene(sim, "force"), grasp_scene(sim, "lift")
-    force_data, lift_data = _per_thread(force_scene), _per_thread(lift_scene)
+    force_scene, lift_scene = _per_thread(sim, "force"), _per_thread(sim, "lift")
 
     def ours(_scene, _data, item) -> TrialResult:
         pose = item[0] if isinstance(item, tuple) else item
-        force = force_trial(force_scene, force_data(), pose, sim.config.grasp)
+        force = force_trial(*force_scene(), pose, sim.config.grasp)
         if not force.success:
             return force
-        lift = lift_trial(lift_scene, lift_data(), pose, sim.config.grasp)
+        lift = lift_trial(*lift_scene(), pose, sim.config.grasp)
         lift.wall_time += force.wall_time
         lift.sim_time += force.sim_time
         lift.steps += force.steps
