@@ -105,13 +105,6 @@ def _collision_names(scene: Scene, sens: np.ndarray, depth: float, before: np.nd
     return out
 
 
-def _object_center(scene: Scene, object_qpos: np.ndarray) -> np.ndarray:
-    """``(3,)`` world centre of mass of the object at its free-joint pose ``(7,)``."""
-    mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, object_qpos[3:] / np.linalg.norm(object_qpos[3:]))
-    return object_qpos[:3] + mat.reshape(3, 3) @ scene.object_com
-
-
 def execute(
     scene: Scene,
     traj: JointTrajectory,
@@ -175,7 +168,7 @@ def execute(
     hits = sens[checks[in_push], scene.sensor_hand_object] > 0
     ended = np.flatnonzero(t >= t_hold_end)
     end_pose = at[ended[0], oq] if len(ended) else state[-1, qp][oq]
-    c_end, q_end = _object_center(scene, end_pose), end_pose[3:]
+    c_end, q_end = scene.object_center_at(end_pose), end_pose[3:]
     if recorder is not None:
         replay = mujoco.MjData(model)  # `data` keeps the final state (multi-step goes on)
         phases = np.where(in_push, "push", np.where(before, "before", "after"))

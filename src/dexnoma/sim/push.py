@@ -169,12 +169,10 @@ def _judge(scene, cfg: PushConfig, start: _Start, rec: Recording, guard: Numeric
     res.hand_table_contact = bool((sens[:, scene.sensor_hand_table] > 0).any())
     if trouble is not None:
         res.reason, res.detail = trouble
+        start.own_seconds += time.perf_counter() - t0
         return res
     final = rec.state[-1, qp][scene.object_qpos : scene.object_qpos + 7].copy()
-    quat = final[3:] / np.linalg.norm(final[3:])
-    mat = np.empty(9)
-    mujoco.mju_quat2Mat(mat, quat)
-    c1 = final[:3] + mat.reshape(3, 3) @ scene.object_com  # the centre of mass
+    c1 = scene.object_center_at(final)
     res.final_object_pose = final
     res.distance_to_target = float(np.linalg.norm((c1 - start.target)[:2]))
     res.displacement = float(np.linalg.norm((c1 - start.c0)[:2]))

@@ -109,6 +109,13 @@ class Scene:
         """``(3,)`` world position of the object's centre of mass."""
         return data.xipos[self.object_body].copy()
 
+    def object_center_at(self, object_qpos: np.ndarray) -> np.ndarray:
+        """``(3,)`` world centre of mass of the object at its free-joint pose ``(7,)``
+        (what ``object_center`` reads after ``mj_kinematics`` there)."""
+        mat = np.empty(9)
+        mujoco.mju_quat2Mat(mat, object_qpos[3:] / np.linalg.norm(object_qpos[3:]))
+        return object_qpos[:3] + mat.reshape(3, 3) @ self.object_com
+
     def object_pose(self, data: mujoco.MjData) -> np.ndarray:
         """``(7,)`` object free-joint pose ``[pos, quat wxyz]`` in the world (= object frame)."""
         return data.qpos[self.object_qpos : self.object_qpos + 7].copy()
