@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 import trimesh
 
 from dexnoma.errors import ConfigError, MeshError
@@ -66,18 +65,33 @@ def test_sample_surface_fps_spreads_points():
     assert ((normals * even).sum(1) > 0).all()
 
 
-def test_fps_matches_reference_numpy_torch_and_batched():
+def fps_numpy(points: np.ndarray, n: int, start: int) -> np.ndarray:
+    """The greedy loop this module used before fpsample (float64 numpy, first argmax)."""
+    idx, best = np.empty(n, dtype=np.int64), np.full(len(points), np.inf)
+    idx[0] = start
+    for i in range(1, n):
+        d = points - points[idx[i - 1]]
+        best = np.minimum(best, np.einsum("ij,ij->i", d, d))
+        idx[i] = best.argmax()
+    return idx
+
+
+def test_fps_matches_reference_and_former_numpy_loop():
     pts = cloud(300, seed=6)
     idx = farthest_point_sampling(pts, 40, start=7)
     assert idx.dtype == np.int64 and idx.tolist() == fps_reference(pts, 40, 7)
     assert len(set(idx.tolist())) == 40
-    t = torch.from_numpy(np.stack([pts, pts[::-1].copy()]))
-    bidx = farthest_point_sampling(t, 40, start=7)
-    assert bidx.shape == (2, 40)
-    assert bidx[0].tolist() == idx.tolist()
-    assert bidx[1].tolist() == fps_reference(pts[::-1], 40, 7)
+    mesh = trimesh.creation.annulus(r_min=0.02, r_max=0.05, height=0.03)
+    surface, _ = sample_surface(mesh, 4000, seed=3)
+    for seed, p in enumerate([cloud(3000, seed=s) for s in range(5)] + [surface]):
+        start = 17 * seed
+        np.testing.assert_array_equal(
+            farthest_point_sampling(p, 500, start), fps_numpy(p, 500, start)
+        )
     with pytest.raises(ConfigError):
         farthest_point_sampling(pts, 301)
+    with pytest.raises(ConfigError):
+        farthest_point_sampling(pts[None], 3)
 
 
 def test_load_point_cloud_formats(tmp_path):

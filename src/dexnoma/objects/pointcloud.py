@@ -13,10 +13,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import fpsample
 import numpy as np
-import torch
 import trimesh
-from torch import Tensor
 
 from dexnoma.errors import ConfigError, MeshError
 
@@ -31,43 +30,31 @@ def _rng(seed: Seed) -> np.random.Generator:
     return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
 
-def farthest_point_sampling(points, n: int, start: int = 0):
+def farthest_point_sampling(points, n: int, start: int = 0) -> np.ndarray:
     """Indices of ``n`` points chosen greedily, each farthest from those already chosen.
 
+    ``fpsample.fps_sampling`` (exact FPS, in float32; a tie between equally far points,
+    as on a lattice, may break differently from numpy's first-index ``argmax``).
+
     Args:
-        points: ``(N, 3)`` numpy array, or a tensor ``(..., N, 3)`` (batched, any device).
+        points: ``(N, 3)`` array.
         n: how many to keep, ``1 <= n <= N``.
         start: index of the first point (deterministic; pass a random one for variety).
 
     Returns:
-        ``(n,)`` int64 numpy indices, or a tensor ``(..., n)`` for tensor input.
+        ``(n,)`` int64 indices, ``start`` first.
     """
-    is_np = not isinstance(points, Tensor)
-    pts = torch.as_tensor(np.asarray(points, dtype=np.float64)) if is_np else points
-    if pts.ndim < 2 or pts.shape[-1] != 3:
-        raise ConfigError(f"farthest_point_sampling needs (..., N, 3) points; got {pts.shape}")
-    big_n = pts.shape[-2]
-    if not 1 <= n <= big_n or not 0 <= start < big_n:
-        raise ConfigError(f"farthest_point_sampling: need 1 <= n <= {big_n}, 0 <= start < {big_n}")
-    if is_np:  # plain numpy loop: fastest for one cloud on the CPU
-        p = pts.numpy()
-        idx, best = np.empty(n, dtype=np.int64), np.full(big_n, np.inf)
-        idx[0] = start
-        for i in range(1, n):
-            d = p - p[idx[i - 1]]
-            best = np.minimum(best, np.einsum("ij,ij->i", d, d))
-            idx[i] = best.argmax()
-        return idx
-    flat = pts.reshape(-1, big_n, 3)
-    b = torch.arange(flat.shape[0], device=pts.device)
-    idx = torch.empty((flat.shape[0], n), dtype=torch.int64, device=pts.device)
-    idx[:, 0] = start
-    best = torch.full(flat.shape[:2], torch.inf, dtype=pts.dtype, device=pts.device)
-    for i in range(1, n):
-        last = flat[b, idx[:, i - 1]]  # (B, 3)
-        best = torch.minimum(best, ((flat - last[:, None]) ** 2).sum(-1))
-        idx[:, i] = best.argmax(dim=1)
-    return idx.reshape(*pts.shape[:-2], n)
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ConfigError(f"farthest_point_sampling needs (N, 3) points; got {pts.shape}")
+    if not 1 <= n <= len(pts) or not 0 <= start < len(pts):
+        raise ConfigError(
+            f"farthest_point_sampling: need 1 <= n <= {len(pts)}, 0 <= start < {len(pts)}"
+        )
+    if n == 1:
+        return np.array([start], dtype=np.int64)
+    idx = fpsample.fps_sampling(np.ascontiguousarray(pts, dtype=np.float32), n, start_idx=start)
+    return idx.astype(np.int64)
 
 
 def sample_surface(
