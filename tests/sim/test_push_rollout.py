@@ -138,3 +138,23 @@ def test_recorder_sees_the_recorded_checks(box_scene, flat_push_pose):
     assert len(seen) == len(ks) == 68
     np.testing.assert_allclose([t for t, _ in seen], ks * box_scene.model.opt.timestep)
     assert seen[-1][1] == r.final_object_pose[0]
+
+
+def test_runner_takes_one_model_per_trial(box_scene, flat_push_pose):
+    """A perturbed copy per trial (a reality gap) rolls out as that model alone would."""
+    import copy
+
+    m = box_scene.model
+    heavy = copy.copy(m)
+    heavy.body_mass[box_scene.object_body] *= 4.0
+    data = box_scene.make_data()
+    box_scene.reset(data, _shifted(flat_push_pose, 0, 0.001))  # touching the box
+    state0 = get_state(m, data)[None]
+    control = get_state(m, data, RolloutRunner(m).control_spec)[None, None].repeat(40, axis=1)
+    control[0, :, m.nu] += np.linspace(0.0, 0.01, 40)
+    with RolloutRunner(m, workers=2) as runner:
+        both = runner.run(np.repeat(state0, 2, axis=0), control.repeat(2, axis=0), [m, heavy])
+    with RolloutRunner(heavy) as alone:
+        ref = alone.run(state0, control)[0]
+    np.testing.assert_array_equal(both[1].state, ref.state)
+    assert not np.array_equal(both[0].state, both[1].state)
