@@ -1,4 +1,5 @@
-"""Many trials across cores: a thread pool, one ``MjData`` per thread.
+"""Many trials across cores: a thread pool, one ``MjData`` per thread (the grasp tests;
+the push/pull test batches its trials through ``mujoco.rollout``, ``sim/push.py``).
 
 MuJoCo releases the GIL inside ``mj_step``, so threads scale with cores while the model
 is shared read-only. Every trial starts from ``mj_resetData`` (warm-start and warning
