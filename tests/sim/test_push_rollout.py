@@ -158,3 +158,23 @@ def test_runner_takes_one_model_per_trial(box_scene, flat_push_pose):
         ref = alone.run(state0, control)[0]
     np.testing.assert_array_equal(both[1].state, ref.state)
     assert not np.array_equal(both[0].state, both[1].state)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_warning_stops_a_trial_at_its_step(box_scene, flat_push_pose, workers):
+    """A NaN control at step k raises MuJoCo's bad-ctrl warning there: the recording says
+    so at that step, in any trial of a batch, the last step included (the extra step)."""
+    m = box_scene.model
+    data = box_scene.make_data()
+    box_scene.reset(data, flat_push_pose)
+    state0 = get_state(m, data)
+    control = np.repeat(get_state(m, data, RolloutRunner(m).control_spec)[None], 20, axis=0)
+    batch = np.stack([control] * 4)
+    for i, k in ((0, 4), (1, 19), (3, 0)):  # trial i gets a bad control before step k + 1
+        batch[i, k, 0] = np.nan
+    with RolloutRunner(m, workers=workers) as runner:
+        recs = runner.run(np.stack([state0] * 4), batch)
+    assert [r.steps for r in recs] == [5, 20, 20, 1]
+    bad = ("mjWARN_BADCTRL",)
+    assert [r.warnings for r in recs] == [bad, bad, (), bad]  # on one thread: last read direct
+    np.testing.assert_array_equal(recs[0].state[5:], np.repeat(recs[0].state[4:5], 15, axis=0))

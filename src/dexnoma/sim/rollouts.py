@@ -14,9 +14,10 @@ scene's contact sensors, ``scene_index``) are what a trial is judged from.
 MuJoCo's roll-out stops a trial at the first warning (NaN/inf reset, full contact buffer,
 ...) and repeats the last state to the end. One extra step (the last control repeated) is
 rolled out so that a warning raised in a trial's last step shows too: a trial ran clean iff
-its clock advanced at every step. A trial that stopped is run again alone, on one MjData,
-to read which warnings it raised (rare: the physics is deterministic, so it stops at the
-same step; on one thread the last trial's warnings are read from its MjData directly).
+its clock never stood still (a stopped trial repeats its state). A trial that stopped is
+run again alone, on one MjData, to read which warnings it raised (rare: the physics is
+deterministic, so it stops at the same step; on one thread the last trial's warnings are
+read from its MjData directly).
 A MuJoCo error in a batch reruns its trials one by one; the failing ones get ``error``.
 """
 
@@ -126,14 +127,14 @@ class RolloutRunner:
             )
         except _MJ_ERRORS:
             return [self._one(i, state0, control, models) for i in range(n)]
-        clock = np.concatenate([state0[:, :1], state[:, :, 0]], axis=1)
-        stalled = np.diff(clock, axis=1) <= 0  # (N, T + 1): this step did not run
+        clock = np.concatenate([state0[:, :1], state[:, :, 0]], axis=1)  # (N, T + 2)
+        clean = (np.diff(clock, axis=1) != 0).all(axis=1)  # no repeated state: never stopped
         out = []
         for i in range(n):
-            if not stalled[i].any():
+            if clean[i]:
                 out.append(Recording(state[i, :steps], sens[i, :steps], steps))
             elif self.workers == 1 and i == n - 1:  # the one MjData still holds its warnings
-                ran = min(int(np.flatnonzero(stalled[i])[0]), steps)
+                ran = _steps_run(state0[i, 0], state[i, :, 0])
                 out.append(
                     Recording(state[i, :steps], sens[i, :steps], ran, warning_names(self._data[0]))
                 )
@@ -158,10 +159,18 @@ class RolloutRunner:
             return Recording(empty, np.zeros((0, model.nsensordata)), 0, (), _first_line(exc))
         state = st[0] if state is None else state
         sens = sd[0] if sens is None else sens
-        clock = np.concatenate([state0[i, :1], state[:, 0]])
-        stalled = np.flatnonzero(np.diff(clock) <= 0)
-        ran = int(stalled[0]) if len(stalled) else steps
-        return Recording(state[:steps], sens[:steps], min(ran, steps), warning_names(self._scratch))
+        ran = _steps_run(state0[i, 0], state[:, 0])
+        warned = warning_names(self._scratch) if ran < steps + 1 else ()  # not the extra step's
+        return Recording(state[:steps], sens[:steps], min(ran, steps), warned)
+
+
+def _steps_run(time0: float, times: np.ndarray) -> int:
+    """Steps a roll-out ran before a warning stopped it, from its clock ``times (T + 1,)``
+    after each step (``T + 1`` if it never stopped). A stopped roll-out repeats its last
+    state, so the repeats (an unchanged clock) start right after the step that raised the
+    warning; a NaN reset in that step sets the clock back, which is not a repeat."""
+    repeats = np.flatnonzero(np.diff(np.concatenate([[time0], times])) == 0)
+    return int(repeats[0]) if len(repeats) else len(times)
 
 
 def _first_line(exc: BaseException) -> str:
