@@ -9,7 +9,6 @@ small LEAP/Shadow fingertips).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -239,9 +238,6 @@ class GeomSet:
 
     ``kind_code (G,)``: 0 box (incl. mesh bounding boxes), 1 capsule, 2 sphere, 3 cylinder.
     ``link (G,)``, ``size (G, 3)``, ``pos (G, 3)`` and ``rot (G, 3, 3)`` in link frames.
-    For culling, one bounding sphere per link that carries geoms: ``sphere_link (S,)``,
-    ``sphere_center (S, 3)`` (link frame), ``sphere_radius (S,)``, and ``sphere_geoms
-    (S, M)``: the geoms of that link, padded with −1.
     """
 
     kind_code: Tensor
@@ -249,43 +245,17 @@ class GeomSet:
     size: Tensor
     pos: Tensor
     rot: Tensor
-    sphere_link: Tensor
-    sphere_center: Tensor
-    sphere_radius: Tensor
-    sphere_geoms: Tensor
 
     @classmethod
     def from_geoms(cls, geoms: list[CollisionGeom]) -> GeomSet:
         code = {BOX: 0, MESH: 0, CAPSULE: 1, SPHERE: 2, CYLINDER: 3}
-        pos = np.stack([g.pos + (g.rot @ g.center if g.center is not None else 0.0) for g in geoms])
-        out = cls(
+        pos = [g.pos + (g.rot @ g.center if g.center is not None else 0.0) for g in geoms]
+        return cls(
             kind_code=torch.tensor([code[g.kind] for g in geoms]),
             link=torch.tensor([g.link for g in geoms]),
             size=torch.as_tensor(np.stack([g.size for g in geoms])),
-            pos=torch.as_tensor(pos),
+            pos=torch.as_tensor(np.stack(pos)),
             rot=torch.as_tensor(np.stack([g.rot for g in geoms])),
-            sphere_link=torch.zeros(0, dtype=torch.long),
-            sphere_center=torch.zeros(0, 3, dtype=torch.float64),
-            sphere_radius=torch.zeros(0, dtype=torch.float64),
-            sphere_geoms=torch.zeros(0, 0, dtype=torch.long),
-        )
-        geom_radius = out.bounding_half_extents.norm(dim=-1).numpy()
-        links = sorted({g.link for g in geoms})
-        members = [[k for k, g in enumerate(geoms) if g.link == link] for link in links]
-        centers, radii = [], []
-        for m in members:
-            c = (pos[m].min(0) + pos[m].max(0)) / 2
-            centers.append(c)
-            radii.append((np.linalg.norm(pos[m] - c, axis=1) + geom_radius[m]).max())
-        table = np.full((len(links), max(map(len, members))), -1)
-        for i, m in enumerate(members):
-            table[i, : len(m)] = m
-        return dataclasses.replace(
-            out,
-            sphere_link=torch.tensor(links),
-            sphere_center=torch.as_tensor(np.stack(centers)),
-            sphere_radius=torch.as_tensor(np.array(radii) * (1 + 1e-4) + 1e-5),
-            sphere_geoms=torch.as_tensor(table),
         )
 
     @property
@@ -302,6 +272,12 @@ class GeomSet:
         )
         return by_kind[self.kind_code, torch.arange(len(self.kind_code))]
 
+    @property
+    def bounding_radius(self) -> Tensor:
+        """``(G,)`` radius of a sphere about each geom's centre that contains it (its
+        bounding box's half-diagonal), with a small margin for float32 culling."""
+        return self.bounding_half_extents.norm(dim=-1) * (1 + 1e-4) + 1e-5
+
     def to(self, dtype=None, device=None) -> GeomSet:
         return GeomSet(
             self.kind_code.to(device),
@@ -309,10 +285,6 @@ class GeomSet:
             self.size.to(dtype=dtype, device=device),
             self.pos.to(dtype=dtype, device=device),
             self.rot.to(dtype=dtype, device=device),
-            self.sphere_link.to(device),
-            self.sphere_center.to(dtype=dtype, device=device),
-            self.sphere_radius.to(dtype=dtype, device=device),
-            self.sphere_geoms.to(device),
         )
 
 
@@ -409,10 +381,10 @@ def hand_penetration_depth(
     """Per point, the deepest penetration into any hand geom, ``max(0, −min_g d_g)``.
 
     Same inputs as :func:`hand_signed_distance`; returns ``(B, P)``. Without gradients,
-    points are culled first against each link's bounding sphere, then against the
-    bounding boxes of that link's geoms; only the (few) remaining pairs are evaluated
-    exactly and differentiably, which makes this many times cheaper than the dense SDF
-    when used as an energy term.
+    points are culled first against each geom's bounding sphere (one batched matmul),
+    then against its bounding box; only the (few) remaining pairs are evaluated exactly
+    and differentiably, which makes this many times cheaper than the dense SDF when used
+    as an energy term.
     """
     b_size = link_rot.shape[0]
     if points.ndim == 2:
@@ -440,17 +412,15 @@ def _pair_local(geoms: GeomSet, link_rot, link_pos, points, b, p, g) -> Tensor:
 
 @torch.no_grad()
 def _candidate_pairs(geoms: GeomSet, link_rot, link_pos, points):
-    """``(b, p, g)`` index triples of points inside geom ``g``'s local bounding box:
-    first every point against each link's bounding sphere ``(B, P, S)``, then the
-    survivors against that link's geoms."""
-    s_link = geoms.sphere_link
-    rot_s = link_rot[:, s_link]
-    centers = link_pos[:, s_link] + (rot_s @ geoms.sphere_center[..., None]).squeeze(-1)
-    d2 = (points[:, :, None, :] - centers[:, None]).square().sum(-1)  # (B, P, S)
-    b, p, s = torch.nonzero(d2 < geoms.sphere_radius.square(), as_tuple=True)
-    g = geoms.sphere_geoms[s]  # (N, M)
-    valid = g >= 0
-    b, p, g = b[:, None].expand_as(g)[valid], p[:, None].expand_as(g)[valid], g[valid]
-    local = _pair_local(geoms, link_rot, link_pos, points, b, p, g)
+    """``(b, p, g)`` index triples of points inside geom ``g``'s local bounding box: every
+    point against each geom's bounding sphere first ``(B, P, G)``, then the survivors
+    against the box."""
+    rot, pos = geom_frames(geoms, link_rot, link_pos)
+    # ‖x − c‖² = ‖x‖² + ‖c‖² − 2 x·c as one batched matmul; the radii carry a margin far
+    # above this form's rounding error.
+    sq = points.square().sum(-1)[..., None] + pos.square().sum(-1)[:, None, :]
+    d2 = torch.baddbmm(sq, points, pos.transpose(1, 2), alpha=-2.0)
+    b, p, g = torch.nonzero(d2 < geoms.bounding_radius.square(), as_tuple=True)
+    local = ((points[b, p] - pos[b, g])[:, None, :] @ rot[b, g]).squeeze(1)
     inside = (local.abs() < geoms.bounding_half_extents[g]).all(-1)
     return b[inside], p[inside], g[inside]
