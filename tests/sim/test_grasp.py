@@ -19,14 +19,11 @@ from dexnoma.sim.grasp import (
     closing_targets,
     force_scene_config,
     force_trial,
-    grasp_scene_config,
     lift_trial,
     opened_joints,
     scene_contacts,
 )
 from dexnoma.sim.scene import SceneConfig, build_scene
-
-LIGHT = SceneConfig(density=300.0)  # a 4 × 9 × 7 cm box of 77 g
 
 
 @pytest.fixture(scope="module")
@@ -88,9 +85,12 @@ def test_opening_backs_the_near_fingers_off_and_closing_mirrors_it(pinch):
     ho, _ = scene_contacts(scene, data, margin=0.05)
     assert min(c.dist for c in ho) == pytest.approx(0.01, abs=1e-3)
     scene.reset(data, pose)
-    targets = closing_targets(scene, data, _ours())
-    half = opened_joints(scene, data, pose, 0.005, 0.01)
-    assert np.allclose(targets, np.clip(2 * q - half, *scene.ctrl_range.T))
+    cfg = _ours()
+    targets = closing_targets(scene, data, cfg)
+    back = opened_joints(scene, data, pose, cfg.close_margin, cfg.contact_search)
+    step = np.clip(q - back, -cfg.max_joint_step, cfg.max_joint_step)
+    assert np.allclose(targets, np.clip(q + step, *scene.ctrl_range.T))
+    assert (targets[moved] > q[moved] - 1e-12).sum() >= 3  # the squeeze closes, mostly
 
 
 def _ours():
@@ -101,8 +101,11 @@ def _ours():
 
 def test_pinch_holds_under_our_tests_and_open_fingers_fail(pinch):
     box, pose, open_pose = pinch
-    free = build_scene(box, [box], force_scene_config(LIGHT))
-    table = build_scene(box, [box], grasp_scene_config(LIGHT))
+    from dexnoma.sim.grasp_validate import ours_physics
+
+    free = build_dgb_scene(box, [box], ours_physics(DexGraspBenchConfig(), "force"))
+    table = build_dgb_scene(box, [box], ours_physics(DexGraspBenchConfig(), "lift"))
+    assert free.object_mass == pytest.approx(500 * box.volume)  # 128 g
     f = force_trial(free, free.make_data(), pose)
     assert f.success, (f.reason, f.displacement, f.rotation_deg)
     lift = lift_trial(table, table.make_data(), pose)

@@ -77,13 +77,16 @@ class DexGraspBenchConfig:
         pregrasp_distance: how far (m) the derived pre-grasp backs the near-contact hand
             geoms off the object; contact_search: which geoms count as near (m).
         max_velocity: numerical guard (m/s); a faster object or hand fails the trial.
+        gravity, table, object_mass None: the same physics with gravity (hand bodies
+            gravity-compensated), a table plane at z = 0 and the mass from the object's
+            volume at 500 kg/m³: the scenes of our own grasp tests (``sim/grasp_validate.py``).
     """
 
     timestep: float = 0.004
     impratio: float = 10.0
     noslip_iterations: int = 2
     friction: tuple[float, float] = (0.6, 0.02)
-    object_mass: float = 0.1
+    object_mass: float | None = 0.1
     finger_kp: float = 5.0
     joint_damping: float = 0.1
     max_penetration: float = 0.01
@@ -97,11 +100,13 @@ class DexGraspBenchConfig:
     pregrasp_distance: float = 0.01
     contact_search: float = 0.02
     max_velocity: float = 20.0
+    gravity: bool = False
+    table: bool = False
 
     def validate(self) -> None:
         if not 1e-4 <= self.timestep <= 0.02:
             raise ConfigError(f"timestep must be in [1e-4, 0.02] s, got {self.timestep}")
-        if self.object_mass <= 0 or self.finger_kp <= 0:
+        if (self.object_mass is not None and self.object_mass <= 0) or self.finger_kp <= 0:
             raise ConfigError("object_mass and finger_kp must be positive")
         if min(self.interp_targets, self.interp_steps, self.force_checks, self.check_steps) < 1:
             raise ConfigError(
@@ -120,11 +125,13 @@ def build_dgb_scene(
     config: DexGraspBenchConfig | None = None,
     *,
     hand: str = "allegro",
+    density: float = 500.0,
 ) -> Scene:
     """Compile DexGraspBench's scene (module docstring) as a floating-mount :class:`Scene`.
 
     ``parts``: the object's convex parts in the object frame; ``object_mesh`` gives the
-    centre of mass and the shape of the inertia, scaled to ``object_mass``.
+    centre of mass and the shape of the inertia, scaled to ``object_mass`` (or, with
+    ``object_mass`` None, the mass at ``density`` kg/m³).
     """
     config = DexGraspBenchConfig() if config is None else config
     config.validate()
@@ -139,24 +146,30 @@ def build_dgb_scene(
     opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     opt.impratio = config.impratio
     opt.noslip_iterations = config.noslip_iterations
-    opt.gravity = [0.0, 0.0, 0.0]
-    opt.disableflags = int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
+    if config.gravity:
+        opt.gravity = [0.0, 0.0, -9.81]
+    else:
+        opt.gravity = [0.0, 0.0, 0.0]
+        opt.disableflags = int(mujoco.mjtDisableBit.mjDSBL_GRAVITY)
     root.visual.global_.offwidth = 1280
     root.visual.global_.offheight = 960
     root.worldbody.add_light(pos=[0.3, -0.3, 1.5], dir=[-0.2, 0.2, -1], castshadow=1)
-    # no table: a non-colliding placeholder keeps the Scene's geom roles complete
+    # without a table, a non-colliding placeholder keeps the Scene's geom roles complete
+    on = 1 if config.table else 0
     root.worldbody.add_geom(
-        name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.5, 0.5, 0.01], group=5,
-        contype=0, conaffinity=0,
+        name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1.0, 1.0, 0.01],
+        group=0 if on else 5, contype=on, conaffinity=on, rgba=[0.75, 0.7, 0.62, 1],
     )  # fmt: skip
     # one free body of the convex parts; its mass is rescaled to object_mass below
-    _add_object(root, object_mesh, parts, SceneConfig())
+    _add_object(root, object_mesh, parts, SceneConfig(density=density))
     hand_mj = load_robot_spec(hspec.menagerie_name, hspec.entry)
     for geom in hand_mj.geoms:
         geom.solref[:2] = [0.005, 1.0]
         geom.solimp[:3] = [0.5, 0.99, 0.0001]
     for joint in hand_mj.joints:
         joint.damping[:] = config.joint_damping
+    for body in hand_mj.bodies:
+        body.gravcomp = 1.0 if config.gravity else 0.0
     for act in hand_mj.actuators:
         act.gainprm[0] = config.finger_kp
         act.biasprm[1] = -config.finger_kp
@@ -174,8 +187,9 @@ def build_dgb_scene(
         geom.condim = 4
     model = compile_spec(root, f"the {hand} DexGraspBench scene")
     obj = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
-    model.body_inertia[obj] *= config.object_mass / model.body_mass[obj]
-    model.body_mass[obj] = config.object_mass
+    if config.object_mass is not None:
+        model.body_inertia[obj] *= config.object_mass / model.body_mass[obj]
+        model.body_mass[obj] = config.object_mass
     return _index_scene(model, _scene_config(config), hspec, "floating")
 
 
@@ -185,8 +199,8 @@ def _scene_config(config: DexGraspBenchConfig) -> SceneConfig:
     return SceneConfig(
         timestep=config.timestep, cone="elliptic", iterations=100, ls_iterations=50,
         friction_object=mu, friction_table=mu, friction_hand=mu, torsional_friction=torsional,
-        weld_timeconst=0.02, hand_gravcomp=False, finger_kp=config.finger_kp, table=False,
-        gravity=(0.0, 0.0, 0.0),
+        weld_timeconst=0.02, hand_gravcomp=config.gravity, finger_kp=config.finger_kp,
+        table=config.table, gravity=(0.0, 0.0, -9.81 if config.gravity else 0.0),
     )  # fmt: skip
 
 

@@ -6,7 +6,10 @@ every finger within ``contact_search`` of the object ``close_margin`` off it alo
 steepest joint-space retreat (``opened_joints``), so the squeeze closes about as far
 along the same joint line (DexGraspBench's squeeze, ``sim/dexgraspbench.py``).
 
-- force test (``force_trial``, a scene without table and gravity, ``force_scene_config``):
+Validation runs them in scenes with DexGraspBench's hand and contact model and the mass
+from the object's volume (``sim/grasp_validate.py``: ``ours_physics``).
+
+- force test (``force_trial``, a scene without table and gravity):
   for each of ±x, ±y, ±z separately, settle ``settle_time`` (closing) then apply
   ``m · force_accel`` to the object for ``force_time``; it passes if the object's centre
   moves less than ``max_translation`` and turns less than ``max_rotation_deg`` in every
@@ -33,9 +36,9 @@ DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], 
 
 @dataclass(frozen=True)
 class GraspConfig:
-    close_margin: float = 0.005
+    close_margin: float = 0.01
     close_time: float = 0.1
-    contact_search: float = 0.01
+    contact_search: float = 0.02
     max_joint_step: float = 0.3
     settle_time: float = 0.3
     force_time: float = 0.5
@@ -54,15 +57,10 @@ class GraspConfig:
         return asdict(self)
 
 
-def grasp_scene_config(config: SceneConfig) -> SceneConfig:
-    """The scene for the lift test: ``config`` with an elliptic friction cone (the
-    pyramidal cone's soft friction lets a fingertip grasp creep; see ``docs/sim.md``)."""
-    return dataclasses.replace(config, cone="elliptic")
-
-
 def force_scene_config(config: SceneConfig) -> SceneConfig:
-    """The scene for the force test: :func:`grasp_scene_config`, no table, no gravity."""
-    return dataclasses.replace(grasp_scene_config(config), table=False, gravity=(0.0, 0.0, 0.0))
+    """A push-scene config without table and gravity (validation builds its grasp scenes
+    with DexGraspBench's contact model instead: ``sim/grasp_validate.py``)."""
+    return dataclasses.replace(config, table=False, gravity=(0.0, 0.0, 0.0))
 
 
 @dataclass(frozen=True)

@@ -6,21 +6,25 @@
 Protocols (``ValidateConfig.grasp_protocol``):
 
 - ``dexnoma``: our force test in a table-less, gravity-free scene, then (if it passes) the
-  lift test on the table (``sim/grasp.py``); both scenes use an elliptic friction cone;
+  lift test on the table (``sim/grasp.py``); both scenes have DexGraspBench's hand and
+  contact physics (``ours_physics``: with the push scene's soft contacts, Menagerie's
+  joint damping and 10 solver iterations, no synthesised grasp held, measured in
+  ``docs/sim.md``) and the mass from the object's volume;
 - ``dexgraspbench``: DexGraspBench's six-direction test in its own scene
   (``sim/dexgraspbench.py``); an item may carry its pre-grasp: ``(pose, pregrasp)``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 
 import numpy as np
 
 from dexnoma.errors import ConfigError
-from dexnoma.sim.dexgraspbench import build_dgb_scene, dgb_trial
-from dexnoma.sim.grasp import force_scene_config, force_trial, grasp_scene_config, lift_trial
-from dexnoma.sim.scene import Scene, build_scene
+from dexnoma.sim.dexgraspbench import DexGraspBenchConfig, build_dgb_scene, dgb_trial
+from dexnoma.sim.grasp import force_trial, lift_trial
+from dexnoma.sim.scene import Scene
 from dexnoma.sim.trial import TrialResult
 
 PROTOCOLS = ("dexnoma", "dexgraspbench")
@@ -32,12 +36,20 @@ def check_protocol(protocol: str) -> str:
     return protocol
 
 
+def ours_physics(config: DexGraspBenchConfig, kind: str) -> DexGraspBenchConfig:
+    """The physics of our ``"force"`` / ``"lift"`` scene: DexGraspBench's hand and contact
+    model (hard contacts, noslip, condim 4, kp 5) with the mass from the object's volume;
+    the lift scene adds gravity and the table."""
+    lift = kind == "lift"
+    return dataclasses.replace(config, gravity=lift, table=lift, object_mass=None)
+
+
 def _build(sim, kind: str) -> Scene:
     cfg, hand = sim.config, sim.config.hand
-    if kind == "dexgraspbench":
-        return build_dgb_scene(sim.mesh, sim.parts, cfg.dexgraspbench, hand=hand)
-    scene_cfg = (force_scene_config if kind == "force" else grasp_scene_config)(cfg.scene)
-    return build_scene(sim.mesh, sim.parts, scene_cfg, hand=hand)
+    physics = (
+        cfg.dexgraspbench if kind == "dexgraspbench" else ours_physics(cfg.dexgraspbench, kind)
+    )
+    return build_dgb_scene(sim.mesh, sim.parts, physics, hand=hand, density=cfg.scene.density)
 
 
 def grasp_scene(sim, kind: str) -> Scene:
