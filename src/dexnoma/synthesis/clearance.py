@@ -2,7 +2,12 @@
 
 The energy trades penetration against contact distance, so optimised poses can end a few
 millimetres inside the object or the table, while validation fails any pose that starts
-more than 1 mm in. This step translates each pose (joints and orientation unchanged) out
+more than 1 mm in. With ``open_fingers`` (grasps), each finger whose links are inside the
+object first opens towards the hand's open pose, ``q + λ (q_open − q)`` with the smallest
+``λ ∈ [0, 1]`` (bisection, per pose and finger) that clears it, so a grasp keeps its
+wrist and its other fingers on the surface (translating the whole hand to clear one finger
+pulls the others off the object). Then this step translates each pose (joints and
+orientation unchanged) out
 of the table along +z and out of the object along the object's outward normal at the
 deepest penetration, by the depth plus a margin, a few times over. Penetration is measured
 both ways, as MuJoCo's contacts see it: hand points (area samples plus every primitive's
@@ -28,6 +33,8 @@ class ClearanceConfig:
     margin: float = 0.0005  # m beyond the measured depth
     iterations: int = 16
     num_hand_points: int = 2048
+    open_fingers: bool | None = None  # open penetrating fingers first; None: grasps only
+    open_iterations: int = 10  # bisection steps on λ
 
 
 @torch.no_grad()
@@ -39,6 +46,8 @@ def clear_penetration(
     Returns the new poses and the total translation applied per pose ``(B,)`` (m).
     """
     pts = hand.surface_points(config.num_hand_points, seed=1, with_corners=True)
+    if config.open_fingers:  # None counts as off here; synthesize() resolves it per task
+        pose = open_penetrating_fingers(hand, pose, obj, pts, config)
     obj_points = obj.surface_points.to(pose)
     _, obj_normals = sdf_with_normals(obj.sdf, obj_points)
     pose = pose.clone()
@@ -65,3 +74,49 @@ def clear_penetration(
         shift += torch.where(depth > 0, depth + config.margin, zero)[:, None] * normal
         pose[:, :3] += shift
     return pose, (pose[:, :3] - start).norm(dim=-1)
+
+
+def finger_joint_masks(hand: HandModel) -> tuple[Tensor, Tensor]:
+    """``(F, L)`` link and ``(F, J)`` joint masks of each finger (the links from a tip
+    body up to, not including, the palm)."""
+    tree = hand.tree
+    links = torch.zeros(len(hand.spec.tip_bodies), tree.num_links, dtype=torch.bool)
+    for f, tip in enumerate(hand.spec.tip_bodies):
+        i = tree.link_index(tip)
+        while i > 0 and i != hand.palm_index:
+            links[f, i] = True
+            i = tree.parent[i]
+    body = torch.tensor(tree.joint_body)
+    return links, links[:, body]
+
+
+@torch.no_grad()
+def open_penetrating_fingers(hand: HandModel, pose: Tensor, obj: ObjectGeometry, pts, config):
+    """``(B, D)`` poses with each penetrating finger opened just enough (module docstring).
+
+    ``pts``: the hand surface points (``HandModel.surface_points``) that measure depth.
+    """
+    links, joints = finger_joint_masks(hand)
+    links, joints = links.to(pose.device), joints.to(pose.device, pose.dtype)
+    point_finger = links[:, pts.link]  # (F, P)
+    q_open = hand.open_pose().to(pose)
+    delta = (q_open - pose[:, 9:])[:, None, :] * joints[None]  # (B, F, J)
+
+    def depth(lam: Tensor) -> Tensor:  # (B, F) deepest point of each finger
+        trial = pose.clone()
+        trial[:, 9:] += (lam[..., None] * delta).sum(1)
+        rot, pos = hand.forward_kinematics(trial)
+        d = (-obj.sdf(hand.points_to_frame(rot, pos, pts.link, pts.points))).clamp_min(0)
+        return torch.where(point_finger[None], d[:, None, :], 0).amax(-1)
+
+    zero = torch.zeros(pose.shape[0], links.shape[0], dtype=pose.dtype, device=pose.device)
+    inside = depth(zero) > 0
+    lo, hi = zero.clone(), torch.where(inside, 1.0, 0.0).to(pose)
+    for _ in range(config.open_iterations):
+        mid = 0.5 * (lo + hi)
+        clear = depth(mid) <= 0
+        hi = torch.where(inside & clear, mid, hi)
+        lo = torch.where(inside & ~clear, mid, lo)
+    out = pose.clone()
+    out[:, 9:] += (hi[..., None] * delta).sum(1)
+    return out

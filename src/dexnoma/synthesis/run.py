@@ -61,6 +61,7 @@ class SynthesisConfig:
     init: InitConfig = field(default_factory=InitConfig)
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
     sdf_resolution: int = 96
+    grasp_contacts: str = "tips"  # grasp: "tips" (one per fingertip) or "any" (as pushes)
 
     def resolved_energy(self) -> EnergyConfig:
         if self.energy is not None:
@@ -74,6 +75,8 @@ class SynthesisConfig:
             raise ConfigError(f"unknown task {self.task!r}; valid: {', '.join(TASKS)}")
         if self.n < 1 or self.batch_size < 1 or self.optimizer.iterations < 0:
             raise ConfigError("n and batch size must be >= 1 and iterations >= 0")
+        if self.grasp_contacts not in ("tips", "any"):
+            raise ConfigError(f"grasp_contacts must be tips or any, got {self.grasp_contacts!r}")
         if self.dtype not in ("float32", "float64"):
             raise ConfigError(f"dtype must be float32 or float64, got {self.dtype!r}")
         push_direction(self.direction)
@@ -170,13 +173,7 @@ def synthesize(
     )
     setup_seconds = time.perf_counter() - t_setup
     u = torch.tensor(push_direction(config.direction), dtype=dtype, device=config.device)
-    energy = Energy(
-        hand,
-        geometry,
-        None if config.task == "grasp" else u,
-        config.resolved_energy(),
-        seed=config.seed,
-    )
+    energy, opt_config = _task_energy(hand, geometry, u, config)
     init_gen = torch.Generator().manual_seed(config.seed)
     opt_gen = torch.Generator(device=config.device).manual_seed(config.seed + 1)
     batches: list[OptimizationResult] = []
@@ -186,26 +183,53 @@ def synthesize(
             pose0 = grasp_init(hand, geometry.surface_points, b, init_gen, config.init)
         else:
             pose0 = push_init(hand, geometry.surface_points, u, b, init_gen, config.init)
-        batches.append(optimize(energy, pose0, len(energy.candidates), config.optimizer, opt_gen))
+        num = getattr(energy, "num_local", len(energy.candidates))
+        batches.append(optimize(energy, pose0, num, opt_config, opt_gen))
         if progress is not None:
             progress(start + b)
     terms = {k: torch.cat([r.terms[k] for r in batches]).cpu().numpy() for k in batches[0].terms}
     poses = torch.cat([r.pose for r in batches])
     shift = torch.zeros(len(poses), dtype=dtype, device=config.device)
     if config.clearance.enabled:
-        poses, shift = clear_penetration(hand, poses, geometry, config.clearance)
+        clearance = config.clearance
+        if clearance.open_fingers is None:  # the task's default: grasps open fingers first
+            clearance = dataclasses.replace(clearance, open_fingers=config.task == "grasp")
+        poses, shift = clear_penetration(hand, poses, geometry, clearance)
     return SynthesisResult(
         poses=poses.cpu().numpy().astype(np.float32),
         clearance_shift=shift.cpu().numpy(),
         energy=torch.cat([r.energy for r in batches]).cpu().numpy(),
         terms=terms,
-        contact_idx=torch.cat([r.contact_idx for r in batches]).cpu().numpy(),
+        contact_idx=_global_contacts(energy, torch.cat([r.contact_idx for r in batches])),
         energy_history=[r.energy_history for r in batches],
         acceptance_history=[r.acceptance_history for r in batches],
         seconds=sum(r.seconds for r in batches),
         setup_seconds=setup_seconds,
         config=config,
     )
+
+
+def _task_energy(hand, geometry, u, config: SynthesisConfig):
+    """The energy and optimiser settings of the task: a grasp with ``grasp_contacts ==
+    "tips"`` selects one contact per fingertip (``synthesis/grasp_energy.py``)."""
+    if config.task != "grasp":
+        return Energy(hand, geometry, u, config.resolved_energy(), seed=config.seed), (
+            config.optimizer
+        )
+    if config.grasp_contacts == "any":
+        energy = Energy(hand, geometry, None, config.resolved_energy(), seed=config.seed)
+        return energy, config.optimizer
+    from dexnoma.synthesis.grasp_energy import TipContactEnergy
+
+    energy = TipContactEnergy(hand, geometry, config.resolved_energy(), seed=config.seed)
+    return energy, dataclasses.replace(config.optimizer, num_contacts=energy.num_tips)
+
+
+def _global_contacts(energy, contact_idx: torch.Tensor) -> np.ndarray:
+    """``(n, k)`` indices into the hand's contact candidates."""
+    if hasattr(energy, "global_index"):
+        contact_idx = energy.global_index(contact_idx)
+    return contact_idx.cpu().numpy()
 
 
 def palm_alignment_deg(hand: HandModel, poses: np.ndarray, direction) -> np.ndarray:
