@@ -1,19 +1,12 @@
-"""Fitted collision primitives: few boxes, capsules and spheres that cover a hand's real
-collision geometry, for the differentiable energy (DexGraspNet's approach for its hands).
+"""Fitted collision primitives: a covering box, capsule or cylinder for each mesh collision
+geom, for the differentiable energy (DexGraspNet's approach for its hands).
 
-MuJoCo collides a mesh geom as its convex hull, so a primitive covering the mesh vertices
-covers what MuJoCo collides. Per link:
-
-1. every collision geom becomes a group with its *cover points* (box corners, mesh
-   vertices, points on the extreme circles of capsules, cylinders and spheres, all in the
-   link frame) and its primitive: the geom itself, or for a mesh the smallest covering
-   primitive (:func:`fit_primitive`);
-2. groups are merged greedily, cheapest first, while the merged group's covering primitive
-   is at most ``(1 + slack)`` times the two groups' volumes plus ``slack_volume``: thin
-   bracket plates fold into the motor box they sit on, a link of 6 boxes becomes 1–2.
-
-The fit is deterministic and takes milliseconds per hand (``docs/hand.md``). The MuJoCo
-scene keeps the real geoms; only the torch energy uses these.
+MuJoCo collides a mesh geom as its convex hull, so a primitive that contains the mesh's
+vertices contains what MuJoCo collides. Each mesh geom is replaced by the smallest-volume
+box, capsule or cylinder (a sphere when the vertices are round) containing its vertices,
+over the link frame's axes and the vertices' principal axes; box, capsule, sphere and
+cylinder geoms are kept as they are. Deterministic, milliseconds per hand. The MuJoCo scene
+keeps the real geoms; only the torch energy uses these (``docs/hand.md``).
 """
 
 from __future__ import annotations
@@ -23,11 +16,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from dexnoma.hand.geoms import BOX, CAPSULE, CYLINDER, MESH, SPHERE, CollisionGeom
-
-MERGE_SLACK = 0.6
-"""Relative volume a merge may add (0.6: the merged primitive ≤ 1.6 × the two parts)."""
-MERGE_SLACK_VOLUME = 4e-6
-"""Absolute volume a merge may add on top (m³; 4 cm³, a 2 mm plate of 20 × 100 mm)."""
 
 
 @dataclass(frozen=True)
@@ -52,36 +40,16 @@ class Primitive:
         return float(4 / 3 * np.pi * s[0] ** 3)
 
 
-def _sphere_directions(n_ring: int = 16) -> np.ndarray:
-    """Unit directions: poles, equator and two ±45° rings (``3 n_ring + 2``)."""
-    phi = np.linspace(0, 2 * np.pi, n_ring, endpoint=False)
-    rings = [
-        np.stack([np.cos(phi) * np.cos(e), np.sin(phi) * np.cos(e), np.full(n_ring, np.sin(e))], -1)
-        for e in (-np.pi / 4, 0.0, np.pi / 4)
-    ]
-    return np.concatenate([*rings, [[0, 0, 1.0], [0, 0, -1.0]]])
-
-
 def cover_points(geom: CollisionGeom) -> np.ndarray:
-    """Points whose covering primitive covers the geom, ``(k, 3)`` in the link frame.
-
-    Exact extreme points for boxes and meshes (vertices); for round geoms points on their
-    extreme circles and caps (a covering fit of these misses at most ~3 % of the radius).
-    """
-    s = geom.size
+    """Points whose convex hull is the geom, ``(k, 3)`` in the link frame: a box's 8
+    corners or a mesh's vertices."""
     if geom.kind == BOX:
-        local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * s
+        local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        local = local * geom.size
     elif geom.kind == MESH:
         local = geom.vertices
-    elif geom.kind == SPHERE:
-        local = s[0] * _sphere_directions()
     else:
-        d = _sphere_directions()
-        if geom.kind == CAPSULE:
-            local = np.concatenate([s[0] * d + [0, 0, z] for z in (-s[1], s[1])])
-        else:
-            ring = d[np.abs(d[:, 2]) < 1e-12]
-            local = np.concatenate([s[0] * ring + [0, 0, z] for z in (-s[1], s[1])])
+        raise ValueError(f"cover points of a {geom.kind} geom are not its extreme points")
     return local @ geom.rot.T + geom.pos
 
 
@@ -151,45 +119,14 @@ def fit_primitive(
     return best
 
 
-def _as_primitive(geom: CollisionGeom) -> Primitive:
-    return Primitive(geom.kind, geom.size, geom.pos, geom.rot)
-
-
-def fit_link(
-    geoms: list[CollisionGeom], slack: float | None = None, slack_volume: float = 0.0
-) -> list[Primitive]:
-    """Covering primitives of one link's collision geoms (see the module docstring); with
-    ``slack`` ``None`` (the default) meshes are fitted and nothing is merged."""
-    groups = []
-    for g in geoms:
-        pts = cover_points(g)
-        groups.append((pts, fit_primitive(pts) if g.kind == MESH else _as_primitive(g)))
-    while slack is not None and len(groups) > 1:
-        best = None
-        for i in range(len(groups)):
-            for j in range(i + 1, len(groups)):
-                pts = np.concatenate([groups[i][0], groups[j][0]])
-                merged = fit_primitive(pts)
-                budget = (1 + slack) * (groups[i][1].volume + groups[j][1].volume) + slack_volume
-                excess = merged.volume - budget
-                if excess <= 0 and (best is None or excess < best[0]):
-                    best = (excess, i, j, pts, merged)
-        if best is None:
-            break
-        _, i, j, pts, merged = best
-        groups = [g for k, g in enumerate(groups) if k not in (i, j)] + [(pts, merged)]
-    return [prim for _, prim in groups]
-
-
-def fit_hand_geoms(
-    geoms: list[CollisionGeom], slack: float | None = None, slack_volume: float = 0.0
-) -> list[CollisionGeom]:
-    """Fitted primitives of every link, as :class:`CollisionGeom` (``vertices=None``),
-    named ``fit_<link>_<k>``, links in the order they first appear in ``geoms``."""
+def fit_hand_geoms(geoms: list[CollisionGeom]) -> list[CollisionGeom]:
+    """``geoms`` with every mesh geom replaced by its fitted primitive (same name and
+    link, ``vertices=None``); other geoms are returned as they are, order kept."""
     out = []
-    links = list(dict.fromkeys(g.link for g in geoms))
-    for link in links:
-        prims = fit_link([g for g in geoms if g.link == link], slack, slack_volume)
-        for k, p in enumerate(prims):
-            out.append(CollisionGeom(f"fit_{link}_{k}", link, p.kind, p.size, p.pos, p.rot))
+    for g in geoms:
+        if g.kind != MESH:
+            out.append(g)
+            continue
+        p = fit_primitive(cover_points(g))
+        out.append(CollisionGeom(g.name, g.link, p.kind, p.size, p.pos, p.rot))
     return out
