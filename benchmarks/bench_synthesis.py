@@ -38,14 +38,16 @@ from dexnoma.synthesis.optimizer import OptimizerConfig, optimize
 from dexnoma.synthesis.run import object_geometry
 
 
-def _median_time(fn, repeats: int) -> float:
+def _median_time(fn, repeats: int) -> tuple[float, float]:
+    """Median wall-clock and process CPU seconds of ``fn()`` (after one warm-up call)."""
     fn()
-    times = []
+    wall, cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def _load() -> str:
@@ -93,33 +95,44 @@ def main() -> None:
         e, _ = fn(p, idx)
         torch.autograd.grad(e.sum(), p)
 
-    t_full = _median_time(full, args.repeats)
+    t_full, c_full = _median_time(full, args.repeats)
     print(
-        f"energy fwd+bwd: {t_full * 1e3:.1f} ms/call, "
-        f"{args.batch / t_full:,.0f} pose-iterations/s ({_load()})"
+        f"energy fwd+bwd: {t_full * 1e3:.1f} ms/call wall, {args.batch / t_full:,.0f} "
+        f"pose-iterations/s; CPU {c_full * 1e3:.1f} ms/call, "
+        f"{args.batch / c_full:,.0f} pose-iterations per CPU-second ({_load()})"
     )
     for name, with_part, without in _parts(energy, hand, geometry, p):
-        t = _median_time(with_part, args.repeats) - _median_time(without, args.repeats)
-        print(f"  {name:28s} {t * 1e3:7.1f} ms")
-        t_full -= t
-    print(f"  {'rest':28s} {t_full * 1e3:7.1f} ms")
+        (w1, c1), (w0, c0) = (
+            _median_time(with_part, args.repeats),
+            _median_time(without, args.repeats),
+        )
+        print(f"  {name:22s} {(w1 - w0) * 1e3:7.1f} ms wall {(c1 - c0) * 1e3:7.1f} ms CPU")
+        t_full, c_full = t_full - (w1 - w0), c_full - (c1 - c0)
+    print(f"  {'rest':22s} {t_full * 1e3:7.1f} ms wall {c_full * 1e3:7.1f} ms CPU")
     if args.compile:
+        t0 = time.perf_counter()
         compiled = torch.compile(energy)
-        t_c = _median_time(lambda: full(compiled), args.repeats)
+        full(compiled)
+        print(f"torch.compile: first call {time.perf_counter() - t0:.1f} s")
+        t_c, c_c = _median_time(lambda: full(compiled), args.repeats)
+        t_e, c_e = _median_time(full, args.repeats)
         print(
-            f"torch.compile energy fwd+bwd: {t_c * 1e3:.1f} ms/call, "
-            f"{args.batch / t_c:,.0f} pose-iterations/s ({_load()})"
+            f"compiled energy fwd+bwd: {t_c * 1e3:.1f} ms wall, {c_c * 1e3:.1f} ms CPU; "
+            f"eager beside it: {t_e * 1e3:.1f} ms wall, {c_e * 1e3:.1f} ms CPU ({_load()})"
         )
     if args.no_optimizer:
         return
     optimize(energy, pose, len(energy.candidates), OptimizerConfig(iterations=2), gen)
+    c0 = time.process_time()
     res = optimize(
         energy, pose, len(energy.candidates), OptimizerConfig(iterations=args.iters), gen
     )
+    cpu = time.process_time() - c0
     rate = args.batch * args.iters / res.seconds
     print(
-        f"optimiser, {args.iters} iterations: {res.seconds:.2f} s, {rate:,.0f} "
-        f"pose-iterations/s; 500 x 2000 would take {500 * 2000 / rate / 60:.1f} min ({_load()})"
+        f"optimiser, {args.iters} iterations: {res.seconds:.2f} s wall ({cpu:.2f} s CPU), "
+        f"{rate:,.0f} pose-iterations/s; 500 x 2000 would take "
+        f"{500 * 2000 / rate / 60:.1f} min ({_load()})"
     )
 
 
@@ -129,17 +142,12 @@ def _parts(energy: Energy, hand, geometry, p):
     def frames():
         return hand.forward_kinematics(p)
 
-    def hand_points(rot, pos):
-        return hand.points_to_frame(rot, pos, energy.hand_points.link, energy.hand_points.points)
-
-    def sdf_with():
-        hp = hand_points(*frames())
-        e = penetration.hand_in_object(geometry.sdf, hp, energy.inside_box)
-        torch.autograd.grad(e.sum() + hp.sum(), p)
+    def sdf_with():  # the hand points that can be inside, their transform and SDF read
+        rot, pos = frames()
+        torch.autograd.grad(energy.hand_in_object(rot, pos).sum() + pos.sum(), p)
 
     def sdf_without():
-        hp = hand_points(*frames())
-        torch.autograd.grad(hp.sum(), p)
+        torch.autograd.grad(frames()[1].sum(), p)
 
     def oih_with():
         rot, pos = frames()

@@ -74,10 +74,29 @@ def test_hand_in_object_culling_equals_dense(bottle, menagerie_root):
     assert (dense > 0).sum() >= 3
     inside = (hp > bottle.inside_box[0]) & (hp < bottle.inside_box[1])
     assert inside.all(-1).double().mean() < 0.5  # most points are culled
-    torch.testing.assert_close(culled, dense, atol=1e-12, rtol=0)
-    (g_culled,) = torch.autograd.grad(culled.sum(), pose, retain_graph=True)
+    by_links = penetration.LinkPoints.from_points(surf.link, surf.points)
+    linked = by_links.hand_in_object(bottle.sdf, rot, pos, bottle.inside_box)
+    for fast in (culled, linked):
+        torch.testing.assert_close(fast, dense, atol=1e-12, rtol=0)
+        (g_fast,) = torch.autograd.grad(fast.sum(), pose, retain_graph=True)
+        (g_dense,) = torch.autograd.grad(dense.sum(), pose, retain_graph=True)
+        torch.testing.assert_close(g_fast, g_dense, atol=1e-10, rtol=0)
+
+
+def test_table_penetration_by_links_equals_dense(bottle, menagerie_root):
+    hand = load_hand("allegro")
+    pose = _penetrating_batch(hand, bottle).detach()
+    pose[:, 2] -= torch.linspace(0.0, 0.05, len(pose), dtype=f64)  # down into the table
+    pose.requires_grad_(True)
+    surf = hand.surface_points(512, seed=0, with_corners=True)
+    rot, pos = hand.forward_kinematics(pose)
+    dense = terms.table_penetration(hand.points_to_frame(rot, pos, surf.link, surf.points)[..., 2])
+    fast = penetration.LinkPoints.from_points(surf.link, surf.points).table_penetration(rot, pos)
+    assert (dense > 0).sum() >= 3 and (dense == 0).any()
+    torch.testing.assert_close(fast, dense, atol=1e-12, rtol=0)
+    (g_fast,) = torch.autograd.grad(fast.sum(), pose, retain_graph=True)
     (g_dense,) = torch.autograd.grad(dense.sum(), pose)
-    torch.testing.assert_close(g_culled, g_dense, atol=1e-10, rtol=0)
+    torch.testing.assert_close(g_fast, g_dense, atol=1e-10, rtol=0)
 
 
 def test_inside_box_bounds_the_negative_field(bottle):
@@ -118,7 +137,7 @@ def test_self_penetration_culled_by_links_equals_all_pairs(name, menagerie_root)
     kp = hand.self_penetration_keypoints
     rot, pos = hand.forward_kinematics(pose)
     centers = hand.points_to_frame(rot, pos, kp.link, kp.centers)
-    culled = penetration.KeypointPairs.from_keypoints(kp).penetration(centers, rot, pos)
+    culled = penetration.KeypointPairs.from_keypoints(kp).penetration(rot, pos)
     i, j = kp.pairs[:, 0], kp.pairs[:, 1]
     gap = (centers[:, i] - centers[:, j]).norm(dim=-1)
     dense = (kp.radii[i] + kp.radii[j] - gap).clamp_min(0).sum(-1)

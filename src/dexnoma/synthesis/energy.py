@@ -130,6 +130,9 @@ class Energy:
         self.object_points = obj.surface_points[pick].to(hand.dtype)
         self.palm_center_local = _palm_center(hand)
         self.link_spheres = penetration.LinkSpheres.from_geoms(hand.geom_set)
+        self.link_points = penetration.LinkPoints.from_points(
+            self.hand_points.link, self.hand_points.points
+        )
         self.keypoint_pairs = penetration.KeypointPairs.from_keypoints(self.keypoints)
         box = obj.inside_box
         self.inside_box = None if box is None else box.to(hand.dtype)
@@ -143,20 +146,18 @@ class Energy:
         x = (rot[b, link] @ self.candidates.points[contact_idx][..., None]).squeeze(-1)
         x = x + pos[b, link]  # (B, n, 3) contact points, object frame
         d_contact, n_contact = sdf_with_normals(self.obj.sdf, x)
-        hp = hand.points_to_frame(rot, pos, self.hand_points.link, self.hand_points.points)
-        kp = hand.points_to_frame(rot, pos, self.keypoints.link, self.keypoints.centers)
         v_palm = hand.palm_normal(pose, rot)
         palm_center = pos[:, hand.palm_index] + rot[:, hand.palm_index] @ self.palm_center_local
         out = {
             "fc": terms.force_closure(x, n_contact, self.obj.center.to(x)),
             "dis": terms.contact_distance(d_contact, cfg.standoff),
             "joints": terms.joint_limits(pose[:, 9:], hand.joint_lower, hand.joint_upper),
-            "pen_hand_in_object": penetration.hand_in_object(self.obj.sdf, hp, self.inside_box),
+            "pen_hand_in_object": self.hand_in_object(rot, pos),
             "pen_object_in_hand": penetration.object_in_hand(
                 hand.geom_set, self.link_spheres, rot, pos, self.object_points
             ),
-            "tpen": terms.table_penetration(hp[..., 2]),
-            "spen": self.keypoint_pairs.penetration(kp, rot, pos),
+            "tpen": self.link_points.table_penetration(rot, pos),
+            "spen": self.keypoint_pairs.penetration(rot, pos),
             "ff": terms.contact_spread(x, cfg.contact_min_separation),
             "fp": terms.palm_to_contact(x, palm_center),
         }
@@ -167,6 +168,14 @@ class Energy:
             zero = torch.zeros_like(out["fc"])
             out["dir"], out["arm"] = zero, zero
         return out
+
+    def hand_in_object(self, rot: Tensor, pos: Tensor) -> Tensor:
+        """E_pen,ho ``(B,)`` from link frames: the SDF read at the hand points that can be
+        inside the object (all of them when the object gives no ``inside_box``)."""
+        if self.inside_box is None:  # read the SDF at every hand point
+            hp = self.hand.points_to_frame(rot, pos, self.hand_points.link, self.hand_points.points)
+            return terms.hand_in_object(self.obj.sdf(hp))
+        return self.link_points.hand_in_object(self.obj.sdf, rot, pos, self.inside_box)
 
     def total(self, parts: dict[str, Tensor]) -> Tensor:
         """Weighted sum ``(B,)`` of :meth:`terms`."""

@@ -35,10 +35,105 @@ def hand_in_object(sdf, points: Tensor, inside_box: Tensor | None) -> Tensor:
     if inside_box is None:
         return (-sdf(points)).clamp_min(0).sum(-1)
     flat = points.reshape(-1, 3)
+    pose = torch.arange(b, device=points.device).repeat_interleave(p)
+    return _hand_in_object_flat(sdf, flat, pose, inside_box, b)
+
+
+def _hand_in_object_flat(sdf, x: Tensor, pose: Tensor, box: Tensor, n_b: int) -> Tensor:
+    """The same sum for points ``x (N, 3)`` of poses ``pose (N,)``."""
     with torch.no_grad():
-        keep = ((flat > inside_box[0]) & (flat < inside_box[1])).all(-1).nonzero().flatten()
-    depth = (-sdf(flat.index_select(0, keep))).clamp_min(0)
-    return points.new_zeros(b).index_add(0, keep // p, depth)
+        keep = ((x > box[0]) & (x < box[1])).all(-1).nonzero().flatten()
+    depth = (-sdf(x.index_select(0, keep))).clamp_min(0)
+    return x.new_zeros(n_b).index_add(0, pose.index_select(0, keep), depth)
+
+
+@dataclass(frozen=True)
+class LinkPoints:
+    """Hand surface points grouped by link, with one bounding sphere per link.
+
+    ``points (P, 3)`` in link frames sorted by link; per link row: ``link (K,)``,
+    ``start (K,)``, ``count (K,)`` (its points are ``points[start : start + count]``),
+    ``center (K, 3)`` and ``radius (K,)`` of a sphere around them.
+    """
+
+    points: Tensor
+    link: Tensor
+    start: Tensor
+    count: Tensor
+    center: Tensor
+    radius: Tensor
+
+    @classmethod
+    def from_points(cls, link_index: Tensor, points: Tensor) -> LinkPoints:
+        order = torch.argsort(link_index, stable=True)
+        pts, idx = points[order], link_index[order]
+        links, count = torch.unique_consecutive(idx, return_counts=True)
+        start = torch.cumsum(count, 0) - count
+        centers, radii = [], []
+        for s, n in zip(start.tolist(), count.tolist(), strict=True):
+            block = pts[s : s + n]
+            c = (block.min(0).values + block.max(0).values) / 2
+            centers.append(c)
+            radii.append((block - c).norm(dim=-1).max())
+        return cls(pts, links, start, count, torch.stack(centers), torch.stack(radii))
+
+    def sphere_centers(self, link_rot: Tensor, link_pos: Tensor) -> Tensor:
+        """``(B, K, 3)`` the link spheres' centres in the pose frame."""
+        rot = link_rot.index_select(1, self.link)
+        return (rot @ self.center[..., None]).squeeze(-1) + link_pos.index_select(1, self.link)
+
+    def _candidates(self, link_rot, link_pos, pose: Tensor, row: Tensor):
+        """The points of link rows ``row (M,)`` of poses ``pose (M,)``: their pose index,
+        link and link-frame coordinates, ``(N,)``, ``(N,)``, ``(N, 3)``."""
+        n = self.count[row]
+        first = torch.cumsum(n, 0) - n
+        offset = torch.arange(int(n.sum()), device=n.device) - first.repeat_interleave(n)
+        row_n = row.repeat_interleave(n)
+        return pose.repeat_interleave(n), self.link[row_n], self.points[self.start[row_n] + offset]
+
+    @staticmethod
+    def _transform(link_rot, link_pos, pose_n, link_n, local) -> Tensor:
+        return (link_rot[pose_n, link_n] @ local[..., None]).squeeze(-1) + link_pos[pose_n, link_n]
+
+    def select(self, link_rot, link_pos, near_link, near_point):
+        """Pose-frame points ``x (N, 3)`` and their pose index ``(N,)`` for which
+        ``near_point(x)`` holds, among the links where ``near_link(centers (B, K, 3))``
+        holds; found without gradients, then transformed again differentiably."""
+        with torch.no_grad():
+            c = self.sphere_centers(link_rot, link_pos)
+            pose, row = torch.nonzero(near_link(c), as_tuple=True)
+            pose_n, link_n, local = self._candidates(link_rot, link_pos, pose, row)
+            x = self._transform(link_rot, link_pos, pose_n, link_n, local)
+            keep = near_point(x).nonzero().flatten()
+            pose_n, link_n, local = pose_n[keep], link_n[keep], local[keep]
+        return self._transform(link_rot, link_pos, pose_n, link_n, local), pose_n
+
+    def hand_in_object(self, sdf, link_rot, link_pos, inside_box: Tensor) -> Tensor:
+        """:func:`hand_in_object` over these points, reading only the points inside
+        ``inside_box`` (found among the links whose sphere reaches it)."""
+        lo, hi = inside_box
+
+        def near_link(c):
+            gap = (lo - c).clamp_min(0) + (c - hi).clamp_min(0)
+            return gap.square().sum(-1) < self.radius.square()
+
+        x, pose = self.select(
+            link_rot, link_pos, near_link, lambda x: ((x > lo) & (x < hi)).all(-1)
+        )
+        depth = (-sdf(x)).clamp_min(0)
+        return link_pos.new_zeros(link_rot.shape[0]).index_add(0, pose, depth)
+
+    def table_penetration(self, link_rot, link_pos, table_z: float = 0.0) -> Tensor:
+        """E_tpen = Σ_p max(0, table_z − z_p) ``(B,)``, over the points below the table
+        (equal to ``terms.table_penetration`` on every point)."""
+        x, pose = self.select(
+            link_rot,
+            link_pos,
+            lambda c: c[..., 2] - self.radius < table_z,
+            lambda x: x[:, 2] < table_z,
+        )
+        depth = (table_z - x[:, 2]).clamp_min(0)
+        return link_pos.new_zeros(link_rot.shape[0]).index_add(0, pose, depth)
 
 
 @dataclass(frozen=True)
@@ -46,13 +141,15 @@ class LinkSpheres:
     """One bounding sphere per link that has collision geoms.
 
     ``link (K,)`` link indices, ``center (K, 3)`` in link frames, ``radius (K,)``;
-    ``geoms (K, M)`` the geoms of each link, padded with ``-1``.
+    ``geoms (K, M)`` the geoms of each link, padded with ``-1``; ``geom_radius (G,)``
+    the radius of each geom's sphere (centred on the geom, around its local box).
     """
 
     link: Tensor
     center: Tensor
     radius: Tensor
     geoms: Tensor
+    geom_radius: Tensor
 
     @classmethod
     def from_geoms(cls, geoms: GeomSet) -> LinkSpheres:
@@ -72,7 +169,7 @@ class LinkSpheres:
         table = torch.full((len(members), width), -1, dtype=torch.long, device=links.device)
         for i, m in enumerate(members):
             table[i, : len(m)] = m
-        return cls(links, torch.stack(centers), torch.stack(radii), table)
+        return cls(links, torch.stack(centers), torch.stack(radii), table, g_radius)
 
     def to(self, dtype=None, device=None) -> LinkSpheres:
         return LinkSpheres(
@@ -80,6 +177,7 @@ class LinkSpheres:
             self.center.to(dtype=dtype, device=device),
             self.radius.to(dtype=dtype, device=device),
             self.geoms.to(device),
+            self.geom_radius.to(dtype=dtype, device=device),
         )
 
 
@@ -95,15 +193,24 @@ def object_in_hand(
     with torch.no_grad():
         rot_l = link_rot.index_select(1, spheres.link)  # (B, K, 3, 3)
         c = (rot_l @ spheres.center[..., None]).squeeze(-1) + link_pos.index_select(1, spheres.link)
-        c = c.reshape(-1, 3)  # (B K, 3)
+        # links whose sphere reaches the points' bounding box, then points in the sphere
+        lo, hi = points.min(0).values, points.max(0).values
+        gap = (lo - c).clamp_min(0) + (c - hi).clamp_min(0)
+        b, k = torch.nonzero(gap.square().sum(-1) < spheres.radius.square(), as_tuple=True)
+        c = c[b, k]  # (M, 3)
         # |p|² − 2 c·p < R² − |c|²  ⇔  |p − c| < R: one matmul and one comparison
         lhs = torch.addmm(points.square().sum(-1)[None], c, points.T, alpha=-2)
-        rhs = spheres.radius.repeat(n_b).square() - c.square().sum(-1)
-        bk, p = torch.nonzero(lhs < rhs[:, None], as_tuple=True)
-        b, k = bk // len(spheres.link), bk % len(spheres.link)
+        rhs = spheres.radius[k].square() - c.square().sum(-1)
+        m, p = torch.nonzero(lhs < rhs[:, None], as_tuple=True)
+        b, k = b[m], k[m]
         g = spheres.geoms[k]  # (N, M)
         slot = torch.nonzero(g >= 0, as_tuple=True)
         b, p, g = b[slot[0]], p[slot[0]], g[slot]
+        if len(spheres.link) < len(geoms.link):  # several geoms per link: their spheres
+            link = geoms.link[g]
+            c_g = link_pos[b, link] + (link_rot[b, link] @ geoms.pos[g][..., None]).squeeze(-1)
+            near = (points[p] - c_g).square().sum(-1) < spheres.geom_radius[g].square()
+            b, p, g = b[near], p[near], g[near]
     if b.numel() == 0:
         return link_pos.sum((1, 2)) * 0  # keep the graph connected
     link = geoms.link[g]
@@ -124,7 +231,8 @@ class KeypointPairs:
     ``link (K,)`` links that have keypoints, ``center (K, 3)`` (link frames) and
     ``radius (K,)`` of a sphere around each link's keypoint spheres; ``link_pairs (U, 2)``
     rows of ``link`` that have keypoint pairs, ``members (U, W)`` those pairs' indices
-    into ``pairs (M, 2)``, padded with ``-1``; ``radii (Kp,)`` of the keypoints.
+    into ``pairs (M, 2)``, padded with ``-1``; ``radii (Kp,)``, ``keypoint_link (Kp,)``
+    and ``keypoint_centers (Kp, 3)`` (link frames) of the keypoints.
     """
 
     link: Tensor
@@ -134,6 +242,8 @@ class KeypointPairs:
     members: Tensor
     pairs: Tensor
     radii: Tensor
+    keypoint_link: Tensor
+    keypoint_centers: Tensor
 
     @classmethod
     def from_keypoints(cls, kp) -> KeypointPairs:
@@ -165,12 +275,14 @@ class KeypointPairs:
             members.to(links.device),
             kp.pairs,
             kp.radii,
+            kp.link,
+            kp.centers,
         )
 
-    def penetration(self, centers: Tensor, link_rot: Tensor, link_pos: Tensor) -> Tensor:
-        """E_spen ``(B,)`` for keypoint centres ``(B, Kp, 3)`` in the pose frame; equal to
-        ``terms.self_penetration(centers, radii, pairs)``: a pair whose spheres overlap lies
-        in a link pair whose spheres overlap, and only those pairs are evaluated."""
+    def penetration(self, link_rot: Tensor, link_pos: Tensor) -> Tensor:
+        """E_spen ``(B,)`` from link frames; equal to ``terms.self_penetration`` on all the
+        keypoints: a pair whose spheres overlap lies in a link pair whose spheres overlap,
+        and only those pairs' keypoints are transformed and evaluated."""
         with torch.no_grad():
             rot = link_rot.index_select(1, self.link)
             c = (rot @ self.center[..., None]).squeeze(-1) + link_pos.index_select(1, self.link)
@@ -181,8 +293,14 @@ class KeypointPairs:
             slot = torch.nonzero(m >= 0, as_tuple=True)
             pose, m = pose[slot[0]], m[slot]
         if pose.numel() == 0:
-            return centers.sum((1, 2)) * 0  # keep the graph connected
+            return link_pos.sum((1, 2)) * 0  # keep the graph connected
         i, j = self.pairs[m, 0], self.pairs[m, 1]
-        gap = (centers[pose, i] - centers[pose, j]).norm(dim=-1)
-        depth = (self.radii[i] + self.radii[j] - gap).clamp_min(0)
-        return centers.new_zeros(centers.shape[0]).index_add(0, pose, depth)
+        ends = []
+        for k in (i, j):
+            link = self.keypoint_link[k]
+            ends.append(
+                (link_rot[pose, link] @ self.keypoint_centers[k][..., None]).squeeze(-1)
+                + link_pos[pose, link]
+            )
+        depth = (self.radii[i] + self.radii[j] - (ends[0] - ends[1]).norm(dim=-1)).clamp_min(0)
+        return link_pos.new_zeros(link_pos.shape[0]).index_add(0, pose, depth)
