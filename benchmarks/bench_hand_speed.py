@@ -1,13 +1,15 @@
 """Synthesis energy speed per hand, side by side in one process.
 
     python benchmarks/bench_hand_speed.py [--hands allegro,leap,shadow] [--batch 500]
-        [--threads 2] [--repeats 5] [--profile]
+        [--threads 2] [--repeats 5]
 
 For each hand: the whole push energy (all terms, float32, CPU) forward and backward at
-``--batch`` poses on the same procedural bottle, reported as pose-iterations/s and as a
-fraction of the first hand's rate; the hand's load time; the sizes that drive the cost
-(energy primitives, hand surface points, self-penetration keypoint pairs). ``--profile``
-adds the forward + backward time of each hand-dependent part.
+``--batch`` push-init poses on the same procedural bottle, reported as pose-iterations/s
+and as a fraction of the first hand's rate; the hand's load + energy setup time; the sizes
+that drive the cost (energy primitives, hand surface points, self-penetration keypoints
+and pairs). The hands are timed in rounds (one call each per round, best per hand), so a
+load spike on the shared machine hits every hand alike. The per-term profile of one hand
+is ``benchmarks/bench_synthesis.py --hand NAME``.
 """
 
 from __future__ import annotations
@@ -27,46 +29,10 @@ from dexnoma.synthesis.init import push_init
 from dexnoma.synthesis.run import object_geometry
 
 
-def _timed(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-def _parts(hand, energy: Energy, geometry, p: torch.Tensor):
-    """The hand-dependent parts of the energy, each forward + backward."""
-
-    def fk():
-        rot, pos = hand.forward_kinematics(p)
-        torch.autograd.grad(rot.sum() + pos.sum(), p)
-
-    def object_in_hand():
-        rot, pos = hand.forward_kinematics(p)
-        depth = hand.penetration_depth(p, energy.object_points, rot, pos)
-        torch.autograd.grad(depth.sum() + pos.sum(), p)
-
-    def hand_in_object():
-        rot, pos = hand.forward_kinematics(p)
-        pts = hand.points_to_frame(rot, pos, energy.hand_points.link, energy.hand_points.points)
-        torch.autograd.grad(geometry.sdf(pts).sum(), p)
-
-    def self_pen():
-        from dexnoma.synthesis import terms
-
-        rot, pos = hand.forward_kinematics(p)
-        kp = energy.keypoints
-        c = hand.points_to_frame(rot, pos, kp.link, kp.centers)
-        torch.autograd.grad(terms.self_penetration(c, kp.radii, kp.pairs).sum() + c.sum(), p)
-
-    return (
-        ("FK", fk),
-        ("object-in-hand", object_in_hand),
-        ("hand-in-object (SDF)", hand_in_object),
-        ("self-penetration", self_pen),
-    )
+def _seconds(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
 
 
 def main() -> None:
@@ -75,7 +41,6 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=500)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--profile", action="store_true")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     mesh = normalize_mesh(make_object("bottle", np.random.default_rng(6)), pose="auto").mesh
@@ -98,19 +63,19 @@ def main() -> None:
             torch.autograd.grad(e.sum(), p)
 
         full()  # warm-up
-        setups[name] = (hand, energy, p, full, load_s)
+        setups[name] = (hand, energy, full, load_s)
     # Rounds over the hands, best per hand: a load spike hits every hand alike.
     best = dict.fromkeys(names, float("inf"))
     for _ in range(args.repeats):
         for name in names:
-            best[name] = min(best[name], _timed(setups[name][3], 1))
+            best[name] = min(best[name], _seconds(setups[name][2]))
     print(
         f"batch {args.batch}, {torch.get_num_threads()} threads, float32, best of "
         f"{args.repeats} rounds, load average {os.getloadavg()[0]:.1f}"
     )
     reference = args.batch / best[names[0]]
     for name in names:
-        hand, energy, p, _, load_s = setups[name]
+        hand, energy, _, load_s = setups[name]
         rate = args.batch / best[name]
         print(
             f"{name:8s} {rate:9,.0f} pose-iterations/s ({rate / reference:4.0%} of "
@@ -119,9 +84,6 @@ def main() -> None:
             f"{len(energy.hand_points.link)} hand points, {len(energy.keypoints.radii)} "
             f"keypoints in {len(energy.keypoints.pairs)} pairs"
         )
-        if args.profile:
-            for label, fn in _parts(hand, energy, geometry, p):
-                print(f"    {label:24s} {_timed(fn, args.repeats) * 1e3:7.1f} ms")
 
 
 if __name__ == "__main__":
