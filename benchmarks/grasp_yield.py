@@ -24,7 +24,10 @@ def _replace(obj, path: str, value):
     head, _, rest = path.partition(".")
     if not rest:
         field_type = type(getattr(obj, head))
-        v = value.lower() == "true" if field_type is bool else field_type(value)
+        if field_type is tuple:
+            v = tuple(float(x) for x in value.split(","))
+        else:
+            v = value.lower() == "true" if field_type is bool else field_type(value)
         return dataclasses.replace(obj, **{head: v})
     return dataclasses.replace(obj, **{head: _replace(getattr(obj, head), rest, value)})
 
@@ -72,14 +75,15 @@ def main() -> None:
         t0 = time.perf_counter()
         result = synthesize(mesh, config, hand=hand, collision_parts=parts)
         t_syn = time.perf_counter() - t0
-        if args.save:
-            Path(args.save).mkdir(parents=True, exist_ok=True)
-            np.savez(Path(args.save) / (Path(path).stem + ".npz"), poses=result.poses)
+        saved = {"poses": result.poses, "energy": result.energy, "fc": result.terms["fc"]}
         for protocol in ("dexnoma", "dexgraspbench"):
             sim = ObjectSim.from_mesh(mesh, parts, ValidateConfig(grasp_protocol=protocol))
             t1 = time.perf_counter()
             report = validate(sim, result.poses, None, "grasp", workers=1)
             s = report.summary()
+            ok = np.array([r.success for r in report.results[: s["num_poses"]]])
+            saved[f"success_{protocol}"] = ok
+            best = np.argsort(result.energy)[: max(1, len(ok) // 2)]
             row = {
                 "object": Path(path).stem,
                 "extents_m": np.round(mesh.extents, 3).tolist(),
@@ -91,10 +95,14 @@ def main() -> None:
                 "q1_pass": s["mean_q1_success"],
                 "reasons": s["failure_reasons"],
                 "contact_num_mean": round(float(report.extra["dgb_contact_num"].mean()), 2),
+                "pass_best_half_energy": round(float(ok[best].mean()), 3),
                 "synth_s": round(t_syn, 1),
                 "validate_s": round(time.perf_counter() - t1, 1),
             }
             print(json.dumps(row), flush=True)
+        if args.save:
+            Path(args.save).mkdir(parents=True, exist_ok=True)
+            np.savez(Path(args.save) / (Path(path).stem + ".npz"), **saved)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,9 @@
   lateral offset, height and orientation; joints around the open pose; then lifted until
   the whole hand is ``table_clearance`` above the table.
 - grasp: DexGraspNet-style, on the object's convex hull inflated by a random gap, the palm
-  facing the hull, any roll; hull faces pointing down (the table side) are skipped.
+  facing the hull, any roll; hull faces pointing down (the table side) are skipped; the
+  joints (around the open pose) curl a random fraction ``grasp_curl`` of the way to the
+  middle of their ranges (fingers half closed, the thumb towards opposition).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ class InitConfig:
     table_clearance: float = 0.005  # lowest hand point above the table after the init (m)
     tilt_max: float = math.radians(15.0)  # random extra rotation about a random axis
     joint_std: float = 0.15  # rad, around the open pose
+    grasp_curl: tuple[float, float] = (0.0, 0.0)  # grasp: fraction from open to mid-range
 
 
 def hand_frame_axes(hand: HandModel) -> tuple[Tensor, Tensor, Tensor]:
@@ -174,4 +177,11 @@ def grasp_init(
     n_l, f_l, _ = hand_frame_axes(hand)
     rot = _jitter(_frame(palm_dir, fingers) @ _frame(n_l, f_l).T, config.tilt_max, gen)
     q = _joints(hand, n, config.joint_std, gen)
+    lo_c, hi_c = config.grasp_curl
+    if hi_c > 0:  # curl towards the middle of the joint ranges (thumb towards opposition)
+        mid = 0.5 * (hand.joint_lower + hand.joint_upper).double().cpu()
+        curl = lo_c + (hi_c - lo_c) * torch.rand(n, 1, generator=gen, dtype=torch.float64)
+        q = q + curl * (mid - hand.open_pose().double().cpu())
+        lo_q, hi_q = hand.joint_lower.double().cpu(), hand.joint_upper.double().cpu()
+        q = torch.maximum(torch.minimum(q, hi_q), lo_q)
     return _place(hand, rot, target, q).to(hand.dtype).to(hand.device)
