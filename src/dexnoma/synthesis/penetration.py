@@ -1,16 +1,20 @@
-"""The two hand–object penetration terms, evaluated only where they can be non-zero.
+"""The penetration terms of the energy, evaluated only where they can be non-zero.
 
-Both terms are sums of ``max(0, −d)``; a point whose distance is surely positive adds
-nothing to the value or the gradient, so it is culled without gradients first and only
-the rest is evaluated exactly and differentiably. The results equal the dense sums
-(``terms.hand_in_object`` / ``terms.object_in_hand`` on every point; tested).
+Each term is a sum of ``max(0, −d)`` (or of sphere overlaps); a point whose distance is
+surely positive adds nothing to the value or the gradient, so candidates are found
+without gradients first and only they are transformed and evaluated differentiably. The
+results equal the dense sums (``terms.*`` on every point or pair; tested).
 
-- Hand in object: hand points outside the box where the object's SDF can be negative
-  (``ObjectGeometry.inside_box``) are dropped before the SDF read.
-- Object in hand: object points are tested against one bounding sphere per hand link
-  (enclosing the spheres around its collision geoms' boxes); only (pose, point, geom)
-  triples whose point lies in the geom's link sphere are evaluated with the hand's
-  analytic primitive SDF (``dexnoma.hand.geoms.pair_sdf``).
+- Hand in object (:class:`LinkPoints`): hand links whose bounding sphere reaches the box
+  where the object's SDF can be negative (``ObjectGeometry.inside_box``), then their
+  points inside that box; only those are read from the SDF. Table penetration likewise,
+  against the plane ``z = 0``.
+- Object in hand (:func:`object_in_hand`): object points in a hand link's bounding sphere
+  (around the spheres of its collision geoms' boxes), then in a geom's sphere; only those
+  (pose, point, geom) triples are evaluated with the hand's analytic primitive SDF
+  (``dexnoma.hand.geoms.pair_sdf``).
+- Self penetration (:class:`KeypointPairs`): keypoint pairs of link pairs whose keypoint
+  spheres overlap.
 
 Shapes: ``B`` poses, ``P`` points, ``L`` links, ``G`` geoms.
 """
