@@ -34,6 +34,7 @@ class ClearanceConfig:
     iterations: int = 16
     num_hand_points: int = 2048
     open_fingers: bool | None = None  # open penetrating fingers first; None: grasps only
+    grasp_margin: float = 0.002  # m, the margin of grasps (the grid SDF errs ~1-2 mm)
     open_iterations: int = 10  # bisection steps on λ
 
 
@@ -94,7 +95,8 @@ def finger_joint_masks(hand: HandModel) -> tuple[Tensor, Tensor]:
 def open_penetrating_fingers(hand: HandModel, pose: Tensor, obj: ObjectGeometry, pts, config):
     """``(B, D)`` poses with each penetrating finger opened just enough (module docstring).
 
-    ``pts``: the hand surface points (``HandModel.surface_points``) that measure depth.
+    ``pts``: the hand surface points (``HandModel.surface_points``) that measure depth; a
+    finger is clear when all its points are ``config.margin`` outside the object.
     """
     links, joints = finger_joint_masks(hand)
     links, joints = links.to(pose.device), joints.to(pose.device, pose.dtype)
@@ -106,7 +108,8 @@ def open_penetrating_fingers(hand: HandModel, pose: Tensor, obj: ObjectGeometry,
         trial = pose.clone()
         trial[:, 9:] += (lam[..., None] * delta).sum(1)
         rot, pos = hand.forward_kinematics(trial)
-        d = (-obj.sdf(hand.points_to_frame(rot, pos, pts.link, pts.points))).clamp_min(0)
+        sdf = obj.sdf(hand.points_to_frame(rot, pos, pts.link, pts.points))
+        d = (config.margin - sdf).clamp_min(0)  # clear: every point ``margin`` outside
         return torch.where(point_finger[None], d[:, None, :], 0).amax(-1)
 
     zero = torch.zeros(pose.shape[0], links.shape[0], dtype=pose.dtype, device=pose.device)

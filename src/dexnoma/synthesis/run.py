@@ -194,6 +194,8 @@ def synthesize(
         clearance = config.clearance
         if clearance.open_fingers is None:  # the task's default: grasps open fingers first
             clearance = dataclasses.replace(clearance, open_fingers=config.task == "grasp")
+        if config.task == "grasp":
+            clearance = dataclasses.replace(clearance, margin=clearance.grasp_margin)
         poses, shift = clear_penetration(hand, poses, geometry, clearance)
     return SynthesisResult(
         poses=poses.cpu().numpy().astype(np.float32),
