@@ -24,7 +24,9 @@ def _replace(obj, path: str, value):
     head, _, rest = path.partition(".")
     if not rest:
         field_type = type(getattr(obj, head))
-        if field_type is tuple:
+        if value.lower() in ("true", "false"):
+            v = value.lower() == "true"
+        elif field_type is tuple:
             v = tuple(float(x) for x in value.split(","))
         else:
             v = value.lower() == "true" if field_type is bool else field_type(value)
