@@ -4,8 +4,11 @@
 
 The paper queries a grasp model trained for grasping. Here the grasp is the output of the
 grasp task of the synthesis stage (``SynthesisConfig(task="grasp")``: DexGraspNet's
-weights, no E_dir and no E_arm), kept cheap: a batch of ``GraspBaselineConfig.batch``
-poses optimised for ``iterations`` steps on a coarse SDF, sorted by energy (lowest first).
+weights, no E_dir and no E_arm, one contact per fingertip, a clearance that opens the
+penetrating finger), kept cheap: a batch of ``GraspBaselineConfig.batch`` poses optimised
+for ``iterations`` steps on a coarse SDF, sorted by energy (lowest first). At 1000
+iterations a quarter of such grasps hold in DexGraspBench's test (``docs/sim.md``, "Grasp
+yield"); the learned grasp model the paper uses is not built yet.
 The set is made once per object and reused for every direction (a grasp does not depend
 on the push; ``u_obj``, ``n`` and ``seed`` are ignored); the job executes the first
 feasible one in that order (rank mode ``"first"``: the best grasp the arm can reach).
