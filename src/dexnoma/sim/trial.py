@@ -19,6 +19,7 @@ REASONS = (
     "ok",
     "penetration_object",  # the pose starts > max_initial_penetration inside the object
     "penetration_table",  # ... or inside the table
+    "penetration_self",  # grasp (DexGraspBench): hand-hand contact deeper than 1 cm at the start
     "numerical_nan",  # NaN/inf in the state
     "numerical_warning",  # a MuJoCo warning counter went up (bad qacc, contact buffer, ...)
     "numerical_velocity",  # a velocity above max_velocity (m/s or rad/s)
