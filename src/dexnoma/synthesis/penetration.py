@@ -234,8 +234,9 @@ class KeypointPairs:
 
     ``link (K,)`` links that have keypoints, ``center (K, 3)`` (link frames) and
     ``radius (K,)`` of a sphere around each link's keypoint spheres; ``link_pairs (U, 2)``
-    rows of ``link`` that have keypoint pairs, ``members (U, W)`` those pairs' indices
-    into ``pairs (M, 2)``, padded with ``-1``; ``radii (Kp,)``, ``keypoint_link (Kp,)``
+    rows of ``link`` that have keypoint pairs; ``members (M,)`` indices into ``pairs (M, 2)``
+    sorted by link pair, link pair ``u`` owning ``members[member_start[u] :][:
+    member_count[u]]``; ``radii (Kp,)``, ``keypoint_link (Kp,)``
     and ``keypoint_centers (Kp, 3)`` (link frames) of the keypoints.
     """
 
@@ -244,6 +245,8 @@ class KeypointPairs:
     radius: Tensor
     link_pairs: Tensor
     members: Tensor
+    member_start: Tensor
+    member_count: Tensor
     pairs: Tensor
     radii: Tensor
     keypoint_link: Tensor
@@ -266,45 +269,57 @@ class KeypointPairs:
         pair_links = row[kp.link[kp.pairs]]  # (M, 2)
         link_pairs, which = torch.unique(pair_links, dim=0, return_inverse=True)
         order = torch.argsort(which, stable=True)
-        counts = torch.bincount(which, minlength=len(link_pairs))
-        members = torch.full((len(link_pairs), int(counts.max())), -1, dtype=torch.long)
-        start = torch.cumsum(counts, 0) - counts
-        slot = torch.arange(len(which)) - start[which[order]]
-        members[which[order], slot] = order
+        count = torch.bincount(which, minlength=len(link_pairs))
         return cls(
             links,
             torch.stack(centers),
             torch.stack(radii),
             link_pairs,
-            members.to(links.device),
+            order.to(links.device),
+            torch.cumsum(count, 0) - count,
+            count,
             kp.pairs,
             kp.radii,
             kp.link,
             kp.centers,
         )
 
+    def _centers(self, link_rot: Tensor, link_pos: Tensor, pose: Tensor, k: Tensor) -> Tensor:
+        """Pose-frame centres ``(N, 3)`` of keypoints ``k (N,)`` of poses ``pose (N,)``."""
+        link = self.keypoint_link[k]
+        local = self.keypoint_centers[k][..., None]
+        return (link_rot[pose, link] @ local).squeeze(-1) + link_pos[pose, link]
+
     def penetration(self, link_rot: Tensor, link_pos: Tensor) -> Tensor:
         """E_spen ``(B,)`` from link frames; equal to ``terms.self_penetration`` on all the
-        keypoints: a pair whose spheres overlap lies in a link pair whose spheres overlap,
-        and only those pairs' keypoints are transformed and evaluated."""
+        keypoints: a pair whose spheres overlap lies in a link pair whose spheres overlap;
+        those pairs are tested without gradients and only the overlapping ones are
+        transformed and evaluated differentiably."""
         with torch.no_grad():
             rot = link_rot.index_select(1, self.link)
             c = (rot @ self.center[..., None]).squeeze(-1) + link_pos.index_select(1, self.link)
             a, b = self.link_pairs[:, 0], self.link_pairs[:, 1]
             gap = (c[:, a] - c[:, b]).norm(dim=-1)  # (B, U)
             pose, u = torch.nonzero(gap <= self.radius[a] + self.radius[b] + 1e-6, as_tuple=True)
-            m = self.members[u]
-            slot = torch.nonzero(m >= 0, as_tuple=True)
-            pose, m = pose[slot[0]], m[slot]
+            n = self.member_count[u]
+            first = torch.cumsum(n, 0) - n
+            offset = torch.arange(int(n.sum()), device=n.device) - first.repeat_interleave(n)
+            m = self.members[self.member_start[u].repeat_interleave(n) + offset]
+            pose = pose.repeat_interleave(n)
+            i, j = self.pairs[m, 0], self.pairs[m, 1]
+            rot_k = link_rot.index_select(1, self.keypoint_link)  # all keypoints, (B, Kp, …)
+            every = (rot_k @ self.keypoint_centers[..., None]).squeeze(-1)
+            every = (every + link_pos.index_select(1, self.keypoint_link)).reshape(-1, 3)
+            k = len(self.keypoint_link)
+            reach = self.radii[i] + self.radii[j]
+            gap = (every.index_select(0, pose * k + i) - every.index_select(0, pose * k + j)).norm(
+                dim=-1
+            )
+            keep = (gap < reach + 1e-6).nonzero().flatten()
+            pose, i, j = pose[keep], i[keep], j[keep]
         if pose.numel() == 0:
             return link_pos.sum((1, 2)) * 0  # keep the graph connected
-        i, j = self.pairs[m, 0], self.pairs[m, 1]
-        ends = []
-        for k in (i, j):
-            link = self.keypoint_link[k]
-            ends.append(
-                (link_rot[pose, link] @ self.keypoint_centers[k][..., None]).squeeze(-1)
-                + link_pos[pose, link]
-            )
-        depth = (self.radii[i] + self.radii[j] - (ends[0] - ends[1]).norm(dim=-1)).clamp_min(0)
+        ci = self._centers(link_rot, link_pos, pose, i)
+        cj = self._centers(link_rot, link_pos, pose, j)
+        depth = (self.radii[i] + self.radii[j] - (ci - cj).norm(dim=-1)).clamp_min(0)
         return link_pos.new_zeros(link_pos.shape[0]).index_add(0, pose, depth)
