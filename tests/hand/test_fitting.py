@@ -175,3 +175,38 @@ def test_self_penetration_against_mujoco_self_contacts(menagerie_root, name):
     # tip mesh), recall 0.83 / 0.76 / 0.96 (Allegro / LEAP / Shadow).
     assert precision >= 0.99
     assert recall >= 0.7
+
+
+@pytest.mark.parametrize("name", ["allegro", "leap", "shadow"])
+def test_dropped_keypoint_pairs_never_overlap_on_fresh_configurations(menagerie_root, name):
+    """The reachability test (2,048 configurations, seed 0) drops only pairs that stay
+    apart: on 1,000 other random configurations E_spen over the kept pairs equals E_spen
+    over every candidate pair of the same spheres."""
+    from dexnoma.hand import model as hand_model
+    from dexnoma.hand.keypoints import build_keypoints, self_penetration
+
+    hand = load_hand(name)
+    pose0 = hand.identity_pose(1)
+    rot0, pos0 = hand.forward_kinematics(pose0)
+
+    def at_open(c, links):
+        return hand.points_to_frame(rot0, pos0, torch.as_tensor(links), torch.as_tensor(c))[0]
+
+    full = build_keypoints(
+        hand.energy_geoms,
+        hand.tree.parent,
+        hand.excluded_pairs,
+        lambda c, links: at_open(c, links).numpy(),
+        min_radius=hand_model.KEYPOINT_MIN_RADIUS,
+    )
+    kept = hand.self_penetration_keypoints
+    assert len(kept.pairs) < len(full.pairs)
+    gen = torch.Generator().manual_seed(123)
+    n = 1000
+    u = torch.rand(n, hand.num_joints, generator=gen, dtype=torch.float64)
+    q = hand.joint_lower + u * (hand.joint_upper - hand.joint_lower)
+    rot, pos = hand.forward_kinematics(hand.identity_pose(n, q=q))
+    e_full = self_penetration(full, hand.points_to_frame(rot, pos, full.link, full.centers))
+    e_kept = self_penetration(kept, hand.points_to_frame(rot, pos, kept.link, kept.centers))
+    assert (e_full > 0).sum() > 20
+    torch.testing.assert_close(e_kept, e_full, rtol=0, atol=1e-12)

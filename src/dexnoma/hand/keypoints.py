@@ -131,12 +131,12 @@ def keep_reachable_pairs(
     left in no pair are dropped and the pairs renumbered."""
     i, j = keypoints.pairs[:, 0], keypoints.pairs[:, 1]
     k = len(keypoints.radii)
-    closest = torch.full((k, k), float("inf"), dtype=sampled_centers.dtype)
-    for chunk in sampled_centers.split(128):
+    closest = torch.full((k, k), float("inf"))
+    for chunk in sampled_centers.float().split(256):  # float32: µm rounding vs a cm margin
         closest = torch.minimum(closest, torch.cdist(chunk, chunk).amin(0))
-    gap = closest[i, j] - keypoints.radii[i] - keypoints.radii[j]
+    gap = closest.to(keypoints.radii)[i, j] - keypoints.radii[i] - keypoints.radii[j]
     pairs = keypoints.pairs[gap < margin]
-    used = torch.unique(pairs)  # spheres in no pair are dropped (E_spen is dense in K²)
+    used = torch.unique(pairs)  # spheres in no pair: nothing to transform
     new_index = torch.full((len(keypoints.radii),), -1, dtype=torch.long)
     new_index[used] = torch.arange(len(used))
     return SelfPenetrationKeypoints(

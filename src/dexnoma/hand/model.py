@@ -50,9 +50,9 @@ from dexnoma.hand.spec import HandSpec, get_hand_spec
 DEFAULT_NUM_SURFACE_POINTS = 1024
 KEYPOINT_MIN_RADIUS = 0.006
 """Geoms thinner than this (m) carry no self-penetration spheres (``keypoints.py``)."""
-KEYPOINT_PAIR_MARGIN = 0.01
+KEYPOINT_PAIR_MARGIN = 0.02
 """Keypoint pairs that never come within this (m) in the sampled configurations are dropped."""
-KEYPOINT_SAMPLES = 2048
+KEYPOINT_SAMPLES = 4096
 """Random joint configurations (uniform in the limits, seed 0) that decide reachability."""
 
 
