@@ -283,7 +283,7 @@ class _GridTensors:
         grad = torch.stack(
             [dx, torch.addcmul(dy[0], tx, dy[1] - dy[0]), torch.addcmul(gz[0], tx, gz[1] - gz[0])]
         )
-        grad = grad * ((u == uc) / self.spacing)  # clamped axes: no gradient
+        grad = grad * ((u == uc).to(u.dtype) / self.spacing)  # clamped axes: no gradient
         grad = torch.addcmul(grad, r, dist.clamp_min(torch.finfo(r.dtype).tiny).reciprocal())
         return value, grad.T.reshape(points.shape)
 
