@@ -11,9 +11,12 @@ candidate poses, plan them with the arm, rank, pick one — **once**, for the no
 placement — then execute the chosen plan ``trials`` times, each time with the object
 re-placed with a small seeded noise around the nominal placement (the paper's human
 re-placing the object; the robot re-executes the same motion). A 20 cm push succeeds by
-the paper's criteria (``planning/execute.py``). A (object, direction, method) without a
-feasible plan is a kinematically infeasible cell: all its trials fail and it is shown
-"-" as in Table VI.
+the paper's criteria (``planning/execute.py``). Under the reality gap (the default,
+``ProtocolConfig.reality``) sampling, planning and ranking see a perceived mesh and every
+trial executes on the true mesh in its own perturbed physics (``eval/cells.py``,
+``sim/reality.py``); ``RealityGap("nominal")`` is the protocol without it. A (object,
+direction, method) without a feasible plan is a kinematically infeasible cell: all its
+trials fail and it is shown "-" as in Table VI.
 
 Results go to ``REPORT/results.jsonl``: one JSON line per finished (object, direction,
 method), appended and fsynced, so an interrupted run loses no finished cell; a re-run
