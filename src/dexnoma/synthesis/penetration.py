@@ -191,41 +191,57 @@ def object_in_hand(
     """Σ_p max(0, −d_hand(p)) over object points ``(P, 3)`` → ``(B,)``, where ``d_hand``
     is the hand's signed distance (min over geoms; per point the deepest geom counts).
 
-    ``link_rot (B, L, 3, 3)``, ``link_pos (B, L, 3)`` from forward kinematics.
+    ``link_rot (B, L, 3, 3)``, ``link_pos (B, L, 3)`` from forward kinematics. Without
+    gradients: links whose sphere reaches the points' bounding box, their geoms whose
+    sphere does, the points in those geom spheres, and of those the (pose, point, geom)
+    triples with the point inside the geom; only those are evaluated again with gradients.
     """
     n_b, n_p = link_rot.shape[0], points.shape[0]
+    lo, hi = points.min(0).values, points.max(0).values
+
+    def reaches_box(c: Tensor, r: Tensor) -> Tensor:
+        gap = (lo - c).clamp_min(0) + (c - hi).clamp_min(0)
+        return gap.square().sum(-1) < r.square()
+
     with torch.no_grad():
         rot_l = link_rot.index_select(1, spheres.link)  # (B, K, 3, 3)
         c = (rot_l @ spheres.center[..., None]).squeeze(-1) + link_pos.index_select(1, spheres.link)
-        # links whose sphere reaches the points' bounding box, then points in the sphere
-        lo, hi = points.min(0).values, points.max(0).values
-        gap = (lo - c).clamp_min(0) + (c - hi).clamp_min(0)
-        b, k = torch.nonzero(gap.square().sum(-1) < spheres.radius.square(), as_tuple=True)
-        c = c[b, k]  # (M, 3)
-        # |p|² − 2 c·p < R² − |c|²  ⇔  |p − c| < R: one matmul and one comparison
-        lhs = torch.addmm(points.square().sum(-1)[None], c, points.T, alpha=-2)
-        rhs = spheres.radius[k].square() - c.square().sum(-1)
-        m, p = torch.nonzero(lhs < rhs[:, None], as_tuple=True)
-        b, k = b[m], k[m]
-        g = spheres.geoms[k]  # (N, M)
+        b, k = torch.nonzero(reaches_box(c, spheres.radius), as_tuple=True)
+        g = spheres.geoms[k]  # (M, width) the geoms of those links
         slot = torch.nonzero(g >= 0, as_tuple=True)
-        b, p, g = b[slot[0]], p[slot[0]], g[slot]
-        if len(spheres.link) < len(geoms.link):  # several geoms per link: their spheres
-            link = geoms.link[g]
-            c_g = link_pos[b, link] + (link_rot[b, link] @ geoms.pos[g][..., None]).squeeze(-1)
-            near = (points[p] - c_g).square().sum(-1) < spheres.geom_radius[g].square()
-            b, p, g = b[near], p[near], g[near]
+        b, g = b[slot[0]], g[slot]
+        c_g = _geom_frames(geoms, link_rot, link_pos, b, g)[1]
+        near = reaches_box(c_g, spheres.geom_radius[g])
+        b, g, c_g = b[near], g[near], c_g[near]
+        # |p|² − 2 c·p < R² − |c|²  ⇔  |p − c| < R: one matmul and one comparison
+        lhs = torch.addmm(points.square().sum(-1)[None], c_g, points.T, alpha=-2)
+        rhs = spheres.geom_radius[g].square() - c_g.square().sum(-1)
+        m, p = torch.nonzero(lhs < rhs[:, None], as_tuple=True)
+        b, g = b[m], g[m]
+        inside = _pair_distance(geoms, link_rot, link_pos, b, g, points[p]) < 0
+        b, g, p = b[inside], g[inside], p[inside]
     if b.numel() == 0:
         return link_pos.sum((1, 2)) * 0  # keep the graph connected
-    link = geoms.link[g]
-    rot_b = link_rot[b, link] @ geoms.rot[g]  # (N, 3, 3) geom frames
-    pos_b = link_pos[b, link] + (link_rot[b, link] @ geoms.pos[g][..., None]).squeeze(-1)
-    local = ((points[p] - pos_b)[:, None, :] @ rot_b).squeeze(1)
-    depth = (-pair_sdf(local, geoms.kind_code[g], geoms.size[g])).clamp_min(0)
+    depth = (-_pair_distance(geoms, link_rot, link_pos, b, g, points[p])).clamp_min(0)
     deepest = points.new_zeros(n_b * n_p).scatter_reduce(
         0, b * n_p + p, depth, reduce="amax", include_self=True
     )
     return deepest.view(n_b, n_p).sum(-1)
+
+
+def _geom_frames(geoms: GeomSet, link_rot, link_pos, b: Tensor, g: Tensor):
+    """Frames ``(rot (N, 3, 3), pos (N, 3))`` of geoms ``g`` of poses ``b``."""
+    link = geoms.link[g]
+    rot_link = link_rot[b, link]
+    pos = link_pos[b, link] + (rot_link @ geoms.pos[g][..., None]).squeeze(-1)
+    return rot_link @ geoms.rot[g], pos
+
+
+def _pair_distance(geoms: GeomSet, link_rot, link_pos, b, g, x: Tensor) -> Tensor:
+    """Signed distance ``(N,)`` of points ``x (N, 3)`` to geom ``g`` of pose ``b``."""
+    rot, pos = _geom_frames(geoms, link_rot, link_pos, b, g)
+    local = ((x - pos)[:, None, :] @ rot).squeeze(1)
+    return pair_sdf(local, geoms.kind_code[g], geoms.size[g])
 
 
 @dataclass(frozen=True)
