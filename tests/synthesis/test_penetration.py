@@ -69,18 +69,16 @@ def test_hand_in_object_culling_equals_dense(bottle, menagerie_root):
     surf = hand.surface_points(512, seed=0, with_corners=True)
     rot, pos = hand.forward_kinematics(pose)
     hp = hand.points_to_frame(rot, pos, surf.link, surf.points)
-    culled = penetration.hand_in_object(bottle.sdf, hp, bottle.inside_box)
     dense = terms.hand_in_object(bottle.sdf(hp))
     assert (dense > 0).sum() >= 3
     inside = (hp > bottle.inside_box[0]) & (hp < bottle.inside_box[1])
     assert inside.all(-1).double().mean() < 0.5  # most points are culled
     by_links = penetration.LinkPoints.from_points(surf.link, surf.points)
-    linked = by_links.hand_in_object(bottle.sdf, rot, pos, bottle.inside_box)
-    for fast in (culled, linked):
-        torch.testing.assert_close(fast, dense, atol=1e-12, rtol=0)
-        (g_fast,) = torch.autograd.grad(fast.sum(), pose, retain_graph=True)
-        (g_dense,) = torch.autograd.grad(dense.sum(), pose, retain_graph=True)
-        torch.testing.assert_close(g_fast, g_dense, atol=1e-10, rtol=0)
+    fast = by_links.hand_in_object(bottle.sdf, rot, pos, bottle.inside_box)
+    torch.testing.assert_close(fast, dense, atol=1e-12, rtol=0)
+    (g_fast,) = torch.autograd.grad(fast.sum(), pose, retain_graph=True)
+    (g_dense,) = torch.autograd.grad(dense.sum(), pose)
+    torch.testing.assert_close(g_fast, g_dense, atol=1e-10, rtol=0)
 
 
 def test_table_penetration_by_links_equals_dense(bottle, menagerie_root):

@@ -29,28 +29,6 @@ from torch import Tensor
 from dexnoma.hand.geoms import GeomSet, pair_sdf
 
 
-def hand_in_object(sdf, points: Tensor, inside_box: Tensor | None) -> Tensor:
-    """Σ_p max(0, −d_obj(p)) over hand points ``(B, P, 3)`` → ``(B,)``.
-
-    ``inside_box (2, 3)``: lower and upper corners of a box outside of which ``sdf`` is
-    non-negative, or ``None`` (then every point is read).
-    """
-    b, p = points.shape[:2]
-    if inside_box is None:
-        return (-sdf(points)).clamp_min(0).sum(-1)
-    flat = points.reshape(-1, 3)
-    pose = torch.arange(b, device=points.device).repeat_interleave(p)
-    return _hand_in_object_flat(sdf, flat, pose, inside_box, b)
-
-
-def _hand_in_object_flat(sdf, x: Tensor, pose: Tensor, box: Tensor, n_b: int) -> Tensor:
-    """The same sum for points ``x (N, 3)`` of poses ``pose (N,)``."""
-    with torch.no_grad():
-        keep = ((x > box[0]) & (x < box[1])).all(-1).nonzero().flatten()
-    depth = (-sdf(x.index_select(0, keep))).clamp_min(0)
-    return x.new_zeros(n_b).index_add(0, pose.index_select(0, keep), depth)
-
-
 @dataclass(frozen=True)
 class LinkPoints:
     """Hand surface points grouped by link, with one bounding sphere per link.
@@ -113,8 +91,9 @@ class LinkPoints:
         return self._transform(link_rot, link_pos, pose_n, link_n, local), pose_n
 
     def hand_in_object(self, sdf, link_rot, link_pos, inside_box: Tensor) -> Tensor:
-        """:func:`hand_in_object` over these points, reading only the points inside
-        ``inside_box`` (found among the links whose sphere reaches it)."""
+        """E_pen,ho = Σ_p max(0, −sdf(p)) ``(B,)`` over these points, reading only the
+        points inside ``inside_box (2, 3)`` (outside it ``sdf`` is non-negative), found
+        among the links whose sphere reaches it."""
         lo, hi = inside_box
 
         def near_link(c):

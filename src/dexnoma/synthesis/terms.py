@@ -48,7 +48,8 @@ def hand_in_object(object_sdf_at_hand: Tensor) -> Tensor:
 def object_in_hand(hand_sdf_at_object: Tensor) -> Tensor:
     """Σ_p max(0, −d_hand(p)) over object surface points. ``(B, P)`` → ``(B,)``.
 
-    The energy evaluates the same sum sparsely with ``HandModel.penetration_depth``.
+    The energy evaluates the same sum only where it can be non-zero
+    (``synthesis.penetration.object_in_hand``).
     """
     return (-hand_sdf_at_object).clamp_min(0).sum(-1)
 
