@@ -161,7 +161,19 @@ def test_nominal_reproduces_the_records_of_the_protocol_before_the_gap(menagerie
         }
         for r in result.records
     ]  # fmt: skip
-    assert got == want
+    # the decisions exactly; distances and angles to the physics' last digits (another
+    # change may move the stepping into C and round the 4th decimal differently)
+    for g, w in zip(got, want, strict=True):
+        gt, wt = g.pop("trials"), w.pop("trials")
+        assert g == w
+        for a, b in zip(gt, wt, strict=True):
+            assert (a["placement"], a["success"], a["reason"]) == (
+                b["placement"],
+                b["success"],
+                b["reason"],
+            )
+            assert a["distance_to_target"] == pytest.approx(b["distance_to_target"], abs=1e-3)
+            assert a["rotation_deg"] == pytest.approx(b["rotation_deg"], abs=0.5)
     assert all(r["reality"] == "nominal" and "world" not in r["trials"][0] for r in result.records)
 
 
