@@ -17,7 +17,8 @@ from dexnoma.eval.penetration import (
     voxel_overlap_volume,
 )
 from dexnoma.hand.contacts import geom_corners
-from dexnoma.hand.geoms import BOX, CollisionGeom, primitive_sdf, sample_geom_surface
+from dexnoma.hand.geom_sampling import sample_geom_surface
+from dexnoma.hand.geoms import BOX, CollisionGeom, primitive_sdf
 
 # A hand-like box primitive (4 cm cube) whose -x face is 1 cm inside the 10 cm cube object.
 HALF = 0.02

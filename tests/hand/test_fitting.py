@@ -7,7 +7,8 @@ import torch
 
 from dexnoma.hand.contacts import geom_corners
 from dexnoma.hand.fitting import cover_points, fit_hand_geoms, fit_primitive
-from dexnoma.hand.geoms import BOX, CAPSULE, MESH, CollisionGeom, primitive_sdf, sample_surface
+from dexnoma.hand.geom_sampling import sample_surface
+from dexnoma.hand.geoms import BOX, CAPSULE, MESH, CollisionGeom, primitive_sdf
 from dexnoma.hand.model import load_hand
 
 CODE = {"box": 0, "capsule": 1, "sphere": 2, "cylinder": 3}

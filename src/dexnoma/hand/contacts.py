@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from dexnoma.hand.geom_sampling import sample_surface, sample_tip_hemisphere
 from dexnoma.hand.geoms import (
     BOX,
     CAPSULE,
@@ -21,8 +22,6 @@ from dexnoma.hand.geoms import (
     MESH,
     SPHERE,
     CollisionGeom,
-    sample_surface,
-    sample_tip_hemisphere,
 )
 from dexnoma.hand.spec import HandSpec
 
