@@ -75,3 +75,22 @@ def test_free_cores_before_torch_is_imported():
     assert why == "free" and 1 <= n <= (os.cpu_count() or 1)
     n, why = _threads_in_fresh_process({"OMP_NUM_THREADS": "1"})
     assert (n, why) == (1, "OMP_NUM_THREADS")
+
+
+def test_idle_threads_wait_passively_unless_told_otherwise():
+    code = (
+        "import os\n"
+        "from dexnoma.threads import configure_threads\n"
+        "configure_threads(None)\n"
+        "print(os.environ['OMP_WAIT_POLICY'])\n"
+    )
+    base = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    for extra, expected in (({}, "PASSIVE"), ({"OMP_WAIT_POLICY": "ACTIVE"}, "ACTIVE")):
+        out = subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            env=base | extra,
+            check=True,
+        ).stdout.strip()
+        assert out == expected

@@ -10,6 +10,12 @@ line therefore uses the cores that are free: the cores this process may run on m
 An explicit choice wins: ``dexnoma --threads N``, then ``OMP_NUM_THREADS`` (which torch
 reads itself). The Python API never changes the thread count; call
 ``torch.set_num_threads`` yourself, or :func:`configure_threads`.
+
+Idle OpenMP threads also spin by default, taking a core another process (or another of
+our threads) needs. Unless ``OMP_WAIT_POLICY`` is set, the command line sets it to
+``PASSIVE`` before torch starts: on the shared 2-core development machine, 2 threads ran
+the synthesis energy 5–10× slower than 1 thread with spinning, and 1.6× faster with
+passive waiting (``docs/synthesis.md``).
 """
 
 from __future__ import annotations
@@ -54,6 +60,8 @@ def configure_threads(threads: int | None = None) -> tuple[int, str]:
     process (torch and its worker processes read it); after, ``torch.set_num_threads``.
     """
     global _OMP_SET_HERE
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     if threads is not None:
         if int(threads) < 1:
             raise ConfigError(f"--threads must be >= 1, got {threads}")
