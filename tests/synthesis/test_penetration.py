@@ -122,8 +122,9 @@ def test_energy_with_and_without_culling_agree(bottle, menagerie_root):
     torch.testing.assert_close(g_fast, g_dense, atol=1e-8, rtol=0)
 
 
+@pytest.mark.parametrize("size", [1, 4, 1000])
 @pytest.mark.parametrize("name", ["allegro", "shadow"])
-def test_self_penetration_culled_by_links_equals_all_pairs(name, menagerie_root):
+def test_self_penetration_culled_by_clusters_equals_all_pairs(name, size, menagerie_root):
     hand = load_hand(name)
     gen = torch.Generator().manual_seed(2)
     pose = hand.identity_pose(16)
@@ -135,7 +136,8 @@ def test_self_penetration_culled_by_links_equals_all_pairs(name, menagerie_root)
     kp = hand.self_penetration_keypoints
     rot, pos = hand.forward_kinematics(pose)
     centers = hand.points_to_frame(rot, pos, kp.link, kp.centers)
-    culled = penetration.KeypointPairs.from_keypoints(kp).penetration(rot, pos)
+    cp = penetration.KeypointPairs.from_keypoints(kp, cluster_size=size)
+    culled = cp.penetration(rot, pos)
     i, j = kp.pairs[:, 0], kp.pairs[:, 1]
     gap = (centers[:, i] - centers[:, j]).norm(dim=-1)
     dense = (kp.radii[i] + kp.radii[j] - gap).clamp_min(0).sum(-1)
@@ -145,3 +147,63 @@ def test_self_penetration_culled_by_links_equals_all_pairs(name, menagerie_root)
     (g_culled,) = torch.autograd.grad(culled.sum(), pose, retain_graph=True)
     (g_dense,) = torch.autograd.grad(dense.sum(), pose)
     torch.testing.assert_close(g_culled, g_dense, atol=1e-10, rtol=0)
+
+
+def test_object_in_hand_box_culling_of_a_long_geom_equals_dense(menagerie_root):
+    """Object points around Shadow's forearm cylinder (most in its local box, many in the
+    box's corners outside the cylinder, where the geom sphere is far larger): the culled
+    term equals the dense one in value and gradient."""
+    hand = load_hand("shadow")
+    gs = hand.geom_set
+    forearm = int(penetration.LinkSpheres.from_geoms(gs).geom_half.prod(-1).argmax())
+    assert gs.kind_code[forearm] == 3  # the fitted cylinder
+    gen = torch.Generator().manual_seed(4)
+    pose = hand.identity_pose(5)
+    pose[:, :3] += 0.01 * torch.randn(5, 3, generator=gen, dtype=f64)
+    pose.requires_grad_(True)
+    rot, pos = hand.forward_kinematics(pose.detach()[:1])
+    half = gs.bounding_half_extents[forearm]
+    local = (2 * torch.rand(400, 3, generator=gen, dtype=f64) - 1) * 1.2 * half
+    g_rot = rot[0, gs.link[forearm]] @ gs.rot[forearm]
+    g_pos = pos[0, gs.link[forearm]] + rot[0, gs.link[forearm]] @ gs.pos[forearm]
+    pts = local @ g_rot.T + g_pos
+    rot, pos = hand.forward_kinematics(pose)
+    d_forearm = (hand.signed_distance(pose, pts, rot, pos) < 0).double().mean()
+    assert 0.2 < d_forearm < 0.9  # points inside and points outside the hand
+    spheres = penetration.LinkSpheres.from_geoms(gs)
+    culled = penetration.object_in_hand(gs, spheres, rot, pos, pts)
+    dense = terms.object_in_hand(hand.signed_distance(pose, pts, rot, pos))
+    torch.testing.assert_close(culled, dense, atol=1e-12, rtol=0)
+    (g_culled,) = torch.autograd.grad(culled.sum(), pose, retain_graph=True)
+    (g_dense,) = torch.autograd.grad(dense.sum(), pose)
+    torch.testing.assert_close(g_culled, g_dense, atol=1e-10, rtol=0)
+
+
+@pytest.mark.parametrize("size", [1, 3, 1000])
+def test_keypoint_clusters_cover_their_keypoints_and_pairs(size, menagerie_root):
+    """Clusters: one link each, at most ``size`` keypoints, spheres around their keypoint
+    spheres; every keypoint pair listed exactly once, under the cluster pair of its two
+    keypoints' clusters."""
+    kp = load_hand("shadow").self_penetration_keypoints
+    cp = penetration.KeypointPairs.from_keypoints(kp, cluster_size=size)
+    inside = (kp.centers[:, None] - cp.center[None]).norm(dim=-1) + kp.radii[:, None]
+    owner = torch.where(
+        (inside <= cp.radius + 1e-12) & (kp.link[:, None] == cp.link), 1, 0
+    )  # (Kp, K): clusters that could own each keypoint
+    assert (owner.sum(1) >= 1).all()
+    listed = torch.stack([cp.first, cp.second], -1)
+    assert sorted(map(tuple, listed.tolist())) == sorted(map(tuple, kp.pairs.tolist()))
+    assert int(cp.member_count.sum()) == len(kp.pairs)
+    torch.testing.assert_close(cp.reach, kp.radii[listed].sum(-1))
+    for u in range(len(cp.link_pairs)):
+        s, n = int(cp.member_start[u]), int(cp.member_count[u])
+        a, b = cp.link_pairs[u]
+        for k in (cp.first[s : s + n], cp.second[s : s + n]):
+            gap = (kp.centers[k] - cp.center[torch.stack([a, b])][:, None]).norm(dim=-1)
+            assert (
+                (gap + kp.radii[k] <= cp.radius[torch.stack([a, b])][:, None] + 1e-12).any(0).all()
+            )
+    if size == 1000:
+        assert len(cp.link) == len(torch.unique(kp.link))  # one cluster per link
+    else:
+        assert len(cp.link) > len(torch.unique(kp.link))

@@ -124,21 +124,24 @@ class LinkSpheres:
     """One bounding sphere per link that has collision geoms.
 
     ``link (K,)`` link indices, ``center (K, 3)`` in link frames, ``radius (K,)``;
-    ``geoms (K, M)`` the geoms of each link, padded with ``-1``; ``geom_radius (G,)``
-    the radius of each geom's sphere (centred on the geom, around its local box).
+    ``geoms (K, M)`` the geoms of each link, padded with ``-1``; ``geom_half (G, 3)``
+    the half-extents of each geom's local box and ``geom_radius (G,)`` the radius of the
+    sphere around it (centred on the geom).
     """
 
     link: Tensor
     center: Tensor
     radius: Tensor
     geoms: Tensor
+    geom_half: Tensor
     geom_radius: Tensor
 
     @classmethod
     def from_geoms(cls, geoms: GeomSet) -> LinkSpheres:
         """Spheres around each geom's local bounding box, then one sphere per link around
         those (centred on the middle of their extent)."""
-        g_radius = geoms.bounding_half_extents.norm(dim=-1)  # (G,)
+        g_half = geoms.bounding_half_extents
+        g_radius = g_half.norm(dim=-1)  # (G,)
         links = torch.unique(geoms.link)
         members = [torch.nonzero(geoms.link == k).flatten() for k in links.tolist()]
         centers, radii = [], []
@@ -152,7 +155,7 @@ class LinkSpheres:
         table = torch.full((len(members), width), -1, dtype=torch.long, device=links.device)
         for i, m in enumerate(members):
             table[i, : len(m)] = m
-        return cls(links, torch.stack(centers), torch.stack(radii), table, g_radius)
+        return cls(links, torch.stack(centers), torch.stack(radii), table, g_half, g_radius)
 
     def to(self, dtype=None, device=None) -> LinkSpheres:
         return LinkSpheres(
@@ -160,6 +163,7 @@ class LinkSpheres:
             self.center.to(dtype=dtype, device=device),
             self.radius.to(dtype=dtype, device=device),
             self.geoms.to(device),
+            self.geom_half.to(dtype=dtype, device=device),
             self.geom_radius.to(dtype=dtype, device=device),
         )
 
@@ -172,8 +176,10 @@ def object_in_hand(
 
     ``link_rot (B, L, 3, 3)``, ``link_pos (B, L, 3)`` from forward kinematics. Without
     gradients: links whose sphere reaches the points' bounding box, their geoms whose
-    sphere does, the points in those geom spheres, and of those the (pose, point, geom)
-    triples with the point inside the geom; only those are evaluated again with gradients.
+    sphere does, the points inside those geoms' local boxes (all points moved into each
+    such geom's frame by one matmul; a sphere around a long geom, Shadow's forearm, holds
+    several times its volume), and of those the (pose, point, geom) triples with the
+    point inside the geom; only those are evaluated again with gradients.
     """
     n_b, n_p = link_rot.shape[0], points.shape[0]
     lo, hi = points.min(0).values, points.max(0).values
@@ -189,57 +195,70 @@ def object_in_hand(
         g = spheres.geoms[k]  # (M, width) the geoms of those links
         slot = torch.nonzero(g >= 0, as_tuple=True)
         b, g = b[slot[0]], g[slot]
-        c_g = _geom_frames(geoms, link_rot, link_pos, b, g)[1]
-        near = reaches_box(c_g, spheres.geom_radius[g])
-        b, g, c_g = b[near], g[near], c_g[near]
-        # |p|² − 2 c·p < R² − |c|²  ⇔  |p − c| < R: one matmul and one comparison
-        lhs = torch.addmm(points.square().sum(-1)[None], c_g, points.T, alpha=-2)
-        rhs = spheres.geom_radius[g].square() - c_g.square().sum(-1)
-        m, p = torch.nonzero(lhs < rhs[:, None], as_tuple=True)
-        b, g = b[m], g[m]
-        inside = _pair_distance(geoms, link_rot, link_pos, b, g, points[p]) < 0
-        b, g, p = b[inside], g[inside], p[inside]
-    if b.numel() == 0:
+        rot, pos = _geom_frames(geoms, link_rot, link_pos, b, g)
+        near = reaches_box(pos, spheres.geom_radius[g])
+        b, g, rot, pos = b[near], g[near], rot[near], pos[near]
+        local = torch.matmul(points, rot) - (pos[:, None, :] @ rot)  # (N, P, 3) geom frames
+        half = spheres.geom_half[g] + 1e-6
+        n, p = torch.nonzero((local.abs() < half[:, None]).all(-1), as_tuple=True)
+        d = pair_sdf(local[n, p], geoms.kind_code[g[n]], geoms.size[g[n]])
+        keep = d < 1e-6  # the slack absorbs rounding between this and the pass below
+        n, p = n[keep], p[keep]
+    if n.numel() == 0:
         return link_pos.sum((1, 2)) * 0  # keep the graph connected
-    depth = (-_pair_distance(geoms, link_rot, link_pos, b, g, points[p])).clamp_min(0)
+    rot, pos = _geom_frames(geoms, link_rot, link_pos, b, g)  # differentiable, per (b, g)
+    x = points[p] - pos.index_select(0, n)
+    local = (x[:, None, :] @ rot.index_select(0, n)).squeeze(1)
+    g = g[n]
+    depth = (-pair_sdf(local, geoms.kind_code[g], geoms.size[g])).clamp_min(0)
     deepest = points.new_zeros(n_b * n_p).scatter_reduce(
-        0, b * n_p + p, depth, reduce="amax", include_self=True
+        0, b[n] * n_p + p, depth, reduce="amax", include_self=True
     )
     return deepest.view(n_b, n_p).sum(-1)
 
 
 def _geom_frames(geoms: GeomSet, link_rot, link_pos, b: Tensor, g: Tensor):
     """Frames ``(rot (N, 3, 3), pos (N, 3))`` of geoms ``g`` of poses ``b``."""
-    link = geoms.link[g]
-    rot_link = link_rot[b, link]
-    pos = link_pos[b, link] + (rot_link @ geoms.pos[g][..., None]).squeeze(-1)
+    flat = b * link_rot.shape[1] + geoms.link[g]  # index_select: a cheap backward
+    rot_link = link_rot.flatten(0, 1).index_select(0, flat)
+    pos = link_pos.flatten(0, 1).index_select(0, flat)
+    pos = pos + (rot_link @ geoms.pos[g][..., None]).squeeze(-1)
     return rot_link @ geoms.rot[g], pos
 
 
-def _pair_distance(geoms: GeomSet, link_rot, link_pos, b, g, x: Tensor) -> Tensor:
-    """Signed distance ``(N,)`` of points ``x (N, 3)`` to geom ``g`` of pose ``b``."""
-    rot, pos = _geom_frames(geoms, link_rot, link_pos, b, g)
-    local = ((x - pos)[:, None, :] @ rot).squeeze(1)
-    return pair_sdf(local, geoms.kind_code[g], geoms.size[g])
+def _bisect(centers: Tensor, index: Tensor, size: int) -> list[Tensor]:
+    """Split keypoints ``index (n,)`` (centres ``centers (K, 3)``) into groups of at most
+    ``size`` by halving them at the median of their widest axis, recursively."""
+    if len(index) <= size:
+        return [index]
+    c = centers[index]
+    axis = int((c.max(0).values - c.min(0).values).argmax())
+    order = index[torch.argsort(c[:, axis], stable=True)]
+    half = len(order) // 2
+    return _bisect(centers, order[:half], size) + _bisect(centers, order[half:], size)
 
 
 @dataclass(frozen=True)
 class KeypointPairs:
-    """Self-penetration keypoint pairs grouped by link pair, for culling by link spheres.
+    """Self-penetration keypoint pairs grouped by cluster pair, for culling by spheres.
 
-    ``link (K,)`` links that have keypoints, ``center (K, 3)`` (link frames) and
-    ``radius (K,)`` of a sphere around each link's keypoint spheres; ``link_pairs (U, 2)``
-    rows of ``link`` that have keypoint pairs; ``members (M,)`` indices into ``pairs (M, 2)``
-    sorted by link pair, link pair ``u`` owning ``members[member_start[u] :][:
-    member_count[u]]``; ``radii (Kp,)``, ``keypoint_link (Kp,)``
-    and ``keypoint_centers (Kp, 3)`` (link frames) of the keypoints.
+    A cluster is a few keypoints of one link (at most ``cluster_size``, split along the
+    link's widest axis): ``link (K,)`` the link of each cluster, ``center (K, 3)`` (link
+    frame) and ``radius (K,)`` of a sphere around its keypoint spheres;
+    ``link_pairs (U, 2)`` cluster pairs that have keypoint pairs; the pairs of cluster pair
+    ``u`` are ``first[s : s + member_count[u]]``, ``second[…]`` (keypoint indices) and
+    ``reach[…]`` (their radii summed), ``s = member_start[u]``; ``pairs (M, 2)``,
+    ``radii (Kp,)``, ``keypoint_link (Kp,)`` and ``keypoint_centers (Kp, 3)`` (link
+    frames) as in :class:`dexnoma.hand.keypoints.SelfPenetrationKeypoints`.
     """
 
     link: Tensor
     center: Tensor
     radius: Tensor
     link_pairs: Tensor
-    members: Tensor
+    first: Tensor
+    second: Tensor
+    reach: Tensor
     member_start: Tensor
     member_count: Tensor
     pairs: Tensor
@@ -248,29 +267,35 @@ class KeypointPairs:
     keypoint_centers: Tensor
 
     @classmethod
-    def from_keypoints(cls, kp) -> KeypointPairs:
-        """From :class:`dexnoma.hand.keypoints.SelfPenetrationKeypoints`."""
-        links = torch.unique(kp.link)
-        row = torch.full((int(links.max()) + 1,), -1, dtype=torch.long, device=links.device)
-        row[links] = torch.arange(len(links), device=links.device)
-        centers, radii = [], []
-        for k in links.tolist():
-            m = kp.link == k
+    def from_keypoints(cls, kp, cluster_size: int = 4) -> KeypointPairs:
+        """From :class:`dexnoma.hand.keypoints.SelfPenetrationKeypoints`. Smaller clusters
+        cull more pairs but have more cluster pairs to test (Shadow's palm: 30 keypoints
+        in one sphere that always reaches the thumb and the proximal phalanges)."""
+        groups = []
+        for k in torch.unique(kp.link).tolist():
+            groups += _bisect(kp.centers, torch.nonzero(kp.link == k).flatten(), cluster_size)
+        cluster = torch.empty(len(kp.link), dtype=torch.long, device=kp.link.device)
+        links, centers, radii = [], [], []
+        for g, m in enumerate(groups):
+            cluster[m] = g
             lo = (kp.centers[m] - kp.radii[m, None]).min(0).values
             hi = (kp.centers[m] + kp.radii[m, None]).max(0).values
             c = (lo + hi) / 2
+            links.append(kp.link[m[0]])
             centers.append(c)
             radii.append(((kp.centers[m] - c).norm(dim=-1) + kp.radii[m]).max())
-        pair_links = row[kp.link[kp.pairs]]  # (M, 2)
-        link_pairs, which = torch.unique(pair_links, dim=0, return_inverse=True)
+        link_pairs, which = torch.unique(cluster[kp.pairs], dim=0, return_inverse=True)
         order = torch.argsort(which, stable=True)
         count = torch.bincount(which, minlength=len(link_pairs))
+        sorted_pairs = kp.pairs[order]
         return cls(
-            links,
+            torch.stack(links),
             torch.stack(centers),
             torch.stack(radii),
             link_pairs,
-            order.to(links.device),
+            sorted_pairs[:, 0].contiguous(),
+            sorted_pairs[:, 1].contiguous(),
+            kp.radii[sorted_pairs].sum(-1),
             torch.cumsum(count, 0) - count,
             count,
             kp.pairs,
@@ -281,15 +306,16 @@ class KeypointPairs:
 
     def _centers(self, link_rot: Tensor, link_pos: Tensor, pose: Tensor, k: Tensor) -> Tensor:
         """Pose-frame centres ``(N, 3)`` of keypoints ``k (N,)`` of poses ``pose (N,)``."""
-        link = self.keypoint_link[k]
+        flat = pose * link_rot.shape[1] + self.keypoint_link[k]  # index_select: cheap backward
+        rot = link_rot.flatten(0, 1).index_select(0, flat)
         local = self.keypoint_centers[k][..., None]
-        return (link_rot[pose, link] @ local).squeeze(-1) + link_pos[pose, link]
+        return (rot @ local).squeeze(-1) + link_pos.flatten(0, 1).index_select(0, flat)
 
     def penetration(self, link_rot: Tensor, link_pos: Tensor) -> Tensor:
         """E_spen ``(B,)`` from link frames; equal to ``terms.self_penetration`` on all the
-        keypoints: a pair whose spheres overlap lies in a link pair whose spheres overlap;
-        those pairs are tested without gradients and only the overlapping ones are
-        transformed and evaluated differentiably."""
+        keypoints: a pair whose spheres overlap lies in a cluster pair whose spheres
+        overlap; those pairs are tested without gradients and only the overlapping ones
+        are transformed and evaluated differentiably."""
         with torch.no_grad():
             rot = link_rot.index_select(1, self.link)
             c = (rot @ self.center[..., None]).squeeze(-1) + link_pos.index_select(1, self.link)
@@ -299,14 +325,14 @@ class KeypointPairs:
             n = self.member_count[u]
             first = torch.cumsum(n, 0) - n
             offset = torch.arange(int(n.sum()), device=n.device) - first.repeat_interleave(n)
-            m = self.members[self.member_start[u].repeat_interleave(n) + offset]
+            m = self.member_start[u].repeat_interleave(n) + offset
             pose = pose.repeat_interleave(n)
-            i, j = self.pairs[m, 0], self.pairs[m, 1]
+            i, j = self.first[m], self.second[m]
             rot_k = link_rot.index_select(1, self.keypoint_link)  # all keypoints, (B, Kp, …)
             every = (rot_k @ self.keypoint_centers[..., None]).squeeze(-1)
             every = (every + link_pos.index_select(1, self.keypoint_link)).reshape(-1, 3)
             k = len(self.keypoint_link)
-            reach = self.radii[i] + self.radii[j]
+            reach = self.reach[m]
             gap = (every.index_select(0, pose * k + i) - every.index_select(0, pose * k + j)).norm(
                 dim=-1
             )
