@@ -191,18 +191,15 @@ def test_keypoint_clusters_cover_their_keypoints_and_pairs(size, menagerie_root)
         (inside <= cp.radius + 1e-12) & (kp.link[:, None] == cp.link), 1, 0
     )  # (Kp, K): clusters that could own each keypoint
     assert (owner.sum(1) >= 1).all()
-    listed = torch.stack([cp.first, cp.second], -1)
+    used = cp.slot_reach2 >= 0  # (U, W)
+    listed = torch.stack([cp.first[used], cp.second[used]], -1)
     assert sorted(map(tuple, listed.tolist())) == sorted(map(tuple, kp.pairs.tolist()))
-    assert int(cp.member_count.sum()) == len(kp.pairs)
-    torch.testing.assert_close(cp.reach, kp.radii[listed].sum(-1))
+    torch.testing.assert_close(cp.slot_reach2[used], (kp.radii[listed].sum(-1) + 1e-6) ** 2)
     for u in range(len(cp.link_pairs)):
-        s, n = int(cp.member_start[u]), int(cp.member_count[u])
-        a, b = cp.link_pairs[u]
-        for k in (cp.first[s : s + n], cp.second[s : s + n]):
-            gap = (kp.centers[k] - cp.center[torch.stack([a, b])][:, None]).norm(dim=-1)
-            assert (
-                (gap + kp.radii[k] <= cp.radius[torch.stack([a, b])][:, None] + 1e-12).any(0).all()
-            )
+        ab = cp.link_pairs[u]
+        for k in (cp.first[u, used[u]], cp.second[u, used[u]]):
+            gap = (kp.centers[k] - cp.center[ab][:, None]).norm(dim=-1)
+            assert (gap + kp.radii[k] <= cp.radius[ab][:, None] + 1e-12).any(0).all()
     if size == 1000:
         assert len(cp.link) == len(torch.unique(kp.link))  # one cluster per link
     else:

@@ -245,29 +245,30 @@ class KeypointPairs:
     A cluster is a few keypoints of one link (at most ``cluster_size``, split along the
     link's widest axis): ``link (K,)`` the link of each cluster, ``center (K, 3)`` (link
     frame) and ``radius (K,)`` of a sphere around its keypoint spheres;
-    ``link_pairs (U, 2)`` cluster pairs that have keypoint pairs; the pairs of cluster pair
-    ``u`` are ``first[s : s + member_count[u]]``, ``second[…]`` (keypoint indices) and
-    ``reach[…]`` (their radii summed), ``s = member_start[u]``; ``pairs (M, 2)``,
-    ``radii (Kp,)``, ``keypoint_link (Kp,)`` and ``keypoint_centers (Kp, 3)`` (link
-    frames) as in :class:`dexnoma.hand.keypoints.SelfPenetrationKeypoints`.
+    ``link_pairs (U, 2)`` cluster pairs that have keypoint pairs, ``reach2 (U,)`` the
+    square of their radii summed (plus 1 µm). The keypoint pairs of cluster pair ``u``
+    fill the ``W`` slots of row ``u`` of ``first``, ``second (U, W)`` (keypoint indices),
+    with ``slot_reach2 (U, W)`` their squared radii sum (plus 1 µm), ``-1`` in unused slots
+    (a fixed width: no per-call expansion). ``pairs (M, 2)``, ``radii (Kp,)``,
+    ``keypoint_link (Kp,)`` and ``keypoint_centers (Kp, 3)`` (link frames) as in
+    :class:`dexnoma.hand.keypoints.SelfPenetrationKeypoints`.
     """
 
     link: Tensor
     center: Tensor
     radius: Tensor
     link_pairs: Tensor
+    reach2: Tensor
     first: Tensor
     second: Tensor
-    reach: Tensor
-    member_start: Tensor
-    member_count: Tensor
+    slot_reach2: Tensor
     pairs: Tensor
     radii: Tensor
     keypoint_link: Tensor
     keypoint_centers: Tensor
 
     @classmethod
-    def from_keypoints(cls, kp, cluster_size: int = 4) -> KeypointPairs:
+    def from_keypoints(cls, kp, cluster_size: int = 3) -> KeypointPairs:
         """From :class:`dexnoma.hand.keypoints.SelfPenetrationKeypoints`. Smaller clusters
         cull more pairs but have more cluster pairs to test (Shadow's palm: 30 keypoints
         in one sphere that always reaches the thumb and the proximal phalanges)."""
@@ -287,17 +288,25 @@ class KeypointPairs:
         link_pairs, which = torch.unique(cluster[kp.pairs], dim=0, return_inverse=True)
         order = torch.argsort(which, stable=True)
         count = torch.bincount(which, minlength=len(link_pairs))
-        sorted_pairs = kp.pairs[order]
+        slot = (
+            torch.arange(len(order), device=order.device)
+            - (torch.cumsum(count, 0) - count)[which[order]]
+        )
+        shape = (len(link_pairs), int(count.max()))
+        first = torch.zeros(shape, dtype=torch.long, device=order.device)
+        second, slot_reach2 = torch.zeros_like(first), torch.full(shape, -1.0).to(kp.radii)
+        first[which[order], slot], second[which[order], slot] = kp.pairs[order].unbind(-1)
+        slot_reach2[which[order], slot] = (kp.radii[kp.pairs[order]].sum(-1) + 1e-6).square()
+        radius = torch.stack(radii)
         return cls(
             torch.stack(links),
             torch.stack(centers),
-            torch.stack(radii),
+            radius,
             link_pairs,
-            sorted_pairs[:, 0].contiguous(),
-            sorted_pairs[:, 1].contiguous(),
-            kp.radii[sorted_pairs].sum(-1),
-            torch.cumsum(count, 0) - count,
-            count,
+            (radius[link_pairs].sum(-1) + 1e-6).square(),
+            first,
+            second,
+            slot_reach2,
             kp.pairs,
             kp.radii,
             kp.link,
@@ -319,25 +328,18 @@ class KeypointPairs:
         with torch.no_grad():
             rot = link_rot.index_select(1, self.link)
             c = (rot @ self.center[..., None]).squeeze(-1) + link_pos.index_select(1, self.link)
-            a, b = self.link_pairs[:, 0], self.link_pairs[:, 1]
-            gap = (c[:, a] - c[:, b]).norm(dim=-1)  # (B, U)
-            pose, u = torch.nonzero(gap <= self.radius[a] + self.radius[b] + 1e-6, as_tuple=True)
-            n = self.member_count[u]
-            first = torch.cumsum(n, 0) - n
-            offset = torch.arange(int(n.sum()), device=n.device) - first.repeat_interleave(n)
-            m = self.member_start[u].repeat_interleave(n) + offset
-            pose = pose.repeat_interleave(n)
-            i, j = self.first[m], self.second[m]
+            d = c.index_select(1, self.link_pairs[:, 0]) - c.index_select(1, self.link_pairs[:, 1])
+            pose, u = torch.nonzero(d.square().sum(-1) <= self.reach2, as_tuple=True)  # (B, U)
             rot_k = link_rot.index_select(1, self.keypoint_link)  # all keypoints, (B, Kp, …)
             every = (rot_k @ self.keypoint_centers[..., None]).squeeze(-1)
             every = (every + link_pos.index_select(1, self.keypoint_link)).reshape(-1, 3)
-            k = len(self.keypoint_link)
-            reach = self.reach[m]
-            gap = (every.index_select(0, pose * k + i) - every.index_select(0, pose * k + j)).norm(
-                dim=-1
+            base = (pose * len(self.keypoint_link))[:, None]
+            i, j = self.first[u], self.second[u]  # (N, W) every slot of those cluster pairs
+            d = every.index_select(0, (base + i).flatten()) - every.index_select(
+                0, (base + j).flatten()
             )
-            keep = (gap < reach + 1e-6).nonzero().flatten()
-            pose, i, j = pose[keep], i[keep], j[keep]
+            keep = (d.square().sum(-1) <= self.slot_reach2[u].flatten()).nonzero().flatten()
+            pose, i, j = pose[keep // i.shape[1]], i.flatten()[keep], j.flatten()[keep]
         if pose.numel() == 0:
             return link_pos.sum((1, 2)) * 0  # keep the graph connected
         ci = self._centers(link_rot, link_pos, pose, i)
