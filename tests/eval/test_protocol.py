@@ -40,10 +40,14 @@ def _table(out):
 @pytest.fixture(scope="module")
 def tiny(menagerie_root, tmp_path_factory):
     """One real run: 1 procedural object, 1 direction, 2 trials, fixed + dexnoma (n 16)."""
+    from dexnoma.baselines import nearest
+
     out = tmp_path_factory.mktemp("eval") / "report"
     err, std = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
-        rc = _eval(out, "--json")
+    with pytest.MonkeyPatch.context() as mp:  # as without a shipped index (test_nn_shipped)
+        mp.setattr(nearest, "shipped_index", lambda: None)
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
+            rc = _eval(out, "--json")
     return out, rc, json.loads(std.getvalue().splitlines()[-1]), err.getvalue()
 
 
@@ -91,7 +95,10 @@ def test_tiny_run_writes_table_csv_and_reports(tiny):
     assert json.loads((out / "config.json").read_text())["config"]["reality"]["mode"] == "gap"
 
 
-def test_resume_skips_finished_cells_and_gives_the_same_table(tiny, tmp_path):
+def test_resume_skips_finished_cells_and_gives_the_same_table(tiny, tmp_path, monkeypatch):
+    from dexnoma.baselines import nearest
+
+    monkeypatch.setattr(nearest, "shipped_index", lambda: None)  # as in the tiny run
     out, _, _, _ = tiny
     copy = tmp_path / "report"
     shutil.copytree(out, copy)

@@ -105,7 +105,10 @@ def test_nn_index_exports_compactly_and_reads_back(store, tmp_path):
         read_index_file(tmp_path / "bad.npz")
 
 
-def test_nn_without_a_dataset_names_data(store):
+def test_nn_without_a_dataset_names_data(store, monkeypatch):
+    from dexnoma.baselines import nearest
+
+    monkeypatch.setattr(nearest, "shipped_index", lambda: None)  # as if none were shipped
     _, mesh, _ = store
     with pytest.raises(ConfigError, match="--data"):
         get_method("nn").candidates(MethodContext(mesh), U_OBJ, 10, 0)
