@@ -22,6 +22,7 @@ which turns the crash into a one-line error when something outside dexnoma rende
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.util
 import sys
@@ -29,6 +30,7 @@ import sys
 from dexnoma.errors import ConfigError
 
 
+@functools.cache
 def _triton_installed() -> bool:
     try:
         return importlib.util.find_spec("triton") is not None

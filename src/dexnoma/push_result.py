@@ -45,9 +45,6 @@ def write_json(path: Path, doc: dict) -> Path:
     return path
 
 
-TARGET_RGBA = (0.1, 0.75, 0.2, 0.55)  # the target region (success radius) on the table
-
-
 def push_video(job, placement, u: np.ndarray, *, enabled: bool = True, discs=()):
     """An ``ExecutionVideo`` for ``job``'s scene, or ``None`` (disabled, or no OpenGL:
     a warning goes to stderr). A single push shows its target region (a green disc of the
@@ -55,6 +52,7 @@ def push_video(job, placement, u: np.ndarray, *, enabled: bool = True, discs=())
     them the whole workspace is in view (multi-step)."""
     if not enabled:
         return None
+    from dexnoma.sim.render import TARGET_RGBA
     from dexnoma.viz.arm_render import ExecutionVideo
 
     try:
