@@ -137,6 +137,16 @@ class Energy:
         box = obj.inside_box
         self.inside_box = None if box is None else box.to(hand.dtype)
 
+    @property
+    def num_local(self) -> int:
+        """Contact candidates the optimiser picks from (its ``num_candidates``)."""
+        return len(self.candidates)
+
+    def global_index(self, contact_idx: Tensor) -> Tensor:
+        """The optimiser's contact indices as indices into ``hand.contact_candidates()``
+        (the same here; a subclass with its own candidate slots maps them)."""
+        return contact_idx
+
     def terms(self, pose: Tensor, contact_idx: Tensor) -> dict[str, Tensor]:
         """Every term, unweighted, ``{name: (B,)}``."""
         hand, cfg = self.hand, self.config

@@ -183,8 +183,7 @@ def synthesize(
             pose0 = grasp_init(hand, geometry.surface_points, b, init_gen, config.init)
         else:
             pose0 = push_init(hand, geometry.surface_points, u, b, init_gen, config.init)
-        num = getattr(energy, "num_local", len(energy.candidates))
-        batches.append(optimize(energy, pose0, num, opt_config, opt_gen))
+        batches.append(optimize(energy, pose0, energy.num_local, opt_config, opt_gen))
         if progress is not None:
             progress(start + b)
     terms = {k: torch.cat([r.terms[k] for r in batches]).cpu().numpy() for k in batches[0].terms}
@@ -202,7 +201,7 @@ def synthesize(
         clearance_shift=shift.cpu().numpy(),
         energy=torch.cat([r.energy for r in batches]).cpu().numpy(),
         terms=terms,
-        contact_idx=_global_contacts(energy, torch.cat([r.contact_idx for r in batches])),
+        contact_idx=energy.global_index(torch.cat([r.contact_idx for r in batches])).cpu().numpy(),
         energy_history=[r.energy_history for r in batches],
         acceptance_history=[r.acceptance_history for r in batches],
         seconds=sum(r.seconds for r in batches),
@@ -225,13 +224,6 @@ def _task_energy(hand, geometry, u, config: SynthesisConfig):
 
     energy = TipContactEnergy(hand, geometry, config.resolved_energy(), seed=config.seed)
     return energy, dataclasses.replace(config.optimizer, num_contacts=energy.num_tips)
-
-
-def _global_contacts(energy, contact_idx: torch.Tensor) -> np.ndarray:
-    """``(n, k)`` indices into the hand's contact candidates."""
-    if hasattr(energy, "global_index"):
-        contact_idx = energy.global_index(contact_idx)
-    return contact_idx.cpu().numpy()
 
 
 def palm_alignment_deg(hand: HandModel, poses: np.ndarray, direction) -> np.ndarray:

@@ -62,23 +62,13 @@ def table_penetration(hand_points_z: Tensor, table_z: float = 0.0) -> Tensor:
 def self_penetration(centers: Tensor, radii: Tensor, pairs: Tensor) -> Tensor:
     """E_spen = Σ_pairs max(0, r_i + r_j − ‖c_i − c_j‖).
 
-    ``centers (B, K, 3)``, ``radii (K,)``, ``pairs (M, 2)`` → ``(B,)``. Only pairs closer
-    than their reach contribute: they are found without gradients from all squared
-    distances at once (one batched matmul), and only those are evaluated exactly; the
-    sum equals the dense one (a pair at or beyond its reach adds 0 and no gradient).
+    ``centers (B, K, 3)``, ``radii (K,)``, ``pairs (M, 2)`` → ``(B,)``. The definition;
+    the energy evaluates the same sum only over pairs that can overlap
+    (``synthesis.penetration.KeypointPairs``).
     """
-    b, k = centers.shape[:2]
-    reach = radii[pairs[:, 0]] + radii[pairs[:, 1]]  # (M,)
-    with torch.no_grad():
-        limit = centers.new_full((k, k), -1.0)  # never reached by a squared distance
-        limit[pairs[:, 0], pairs[:, 1]] = (reach + 1e-6).square()
-        sq = centers.square().sum(-1)
-        d2 = torch.baddbmm(sq[:, :, None] + sq[:, None, :], centers, centers.mT, alpha=-2)
-        pose, i, j = torch.nonzero(d2 < limit, as_tuple=True)
-    if pose.numel() == 0:
-        return centers.sum((1, 2)) * 0  # keep the graph connected
-    gap = (centers[pose, i] - centers[pose, j]).norm(dim=-1)
-    return centers.new_zeros(b).index_add(0, pose, (radii[i] + radii[j] - gap).clamp_min(0))
+    i, j = pairs[:, 0], pairs[:, 1]
+    gap = (centers[:, i] - centers[:, j]).norm(dim=-1)
+    return (radii[i] + radii[j] - gap).clamp_min(0).sum(-1)
 
 
 def direction(palm_normal: Tensor, u_dir: Tensor) -> Tensor:
