@@ -171,15 +171,12 @@ def nearest_neighbour(
             break
     canon = np.concatenate(taken)
     if len(canon) > n:
-        first = len(taken[0])
-        if first >= n:  # the nearest unit alone: a seeded subset of it
-            pick = np.sort(np.random.default_rng(seed).choice(first, size=n, replace=False))
-        else:  # all of the nearer units, a seeded subset of the last one
-            head = count - len(taken[-1])
-            rng = np.random.default_rng(seed)
-            last = np.sort(rng.choice(len(taken[-1]), size=n - head, replace=False))
-            pick = np.r_[np.arange(head), head + last]
-        canon = canon[pick]
+        # all of the nearer units, a seeded subset of the last one (the nearest unit alone
+        # when it has n poses or more)
+        head = count - len(taken[-1])
+        rng = np.random.default_rng(seed)
+        last = np.sort(rng.choice(len(taken[-1]), size=n - head, replace=False))
+        canon = canon[np.r_[np.arange(head), head + last]]
     poses = poses_to_object_frame(canon, direction_angle(u_obj)).astype(np.float64)
     return Neighbour(
         row=row,

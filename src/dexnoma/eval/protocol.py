@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dexnoma.errors import ConfigError, DexnomaError
+from dexnoma.eval.cell_parts import warn
 from dexnoma.eval.cells import ObjectRun, SharedResources
 from dexnoma.eval.config import (  # noqa: F401  (the protocol's public names)
     DEFAULT_METHODS,
@@ -138,10 +139,6 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
 # ------------------------------------------------------------------ the run
 
 
-def _warn(text: str) -> None:
-    sys.stderr.write(f"dexnoma: warning: {text}\n")
-
-
 def _preflight(config: ProtocolConfig, shared) -> tuple[list[str], dict[str, str]]:
     """Methods to run and methods skipped (missing input), with a warning line each."""
     from dexnoma.hand.model import load_hand
@@ -160,7 +157,7 @@ def _preflight(config: ProtocolConfig, shared) -> tuple[list[str], dict[str, str
                 shared.nn_index = shipped_index()
                 if shared.nn_index is None:
                     skipped[name] = "needs --data DATASET (no index is shipped with the model)"
-                    _warn(f"method nn skipped: it {skipped[name]}")
+                    warn(f"method nn skipped: it {skipped[name]}")
                     continue
             elif str(config.data).endswith(".npz"):
                 shared.nn_index = read_index_file(config.data)
@@ -239,7 +236,7 @@ def run_protocol(
             try:
                 runner = ObjectRun(entry, config, shared, methods, out)
             except DexnomaError as exc:
-                _warn(f"object {entry.object_id} skipped: {exc}")
+                warn(f"object {entry.object_id} skipped: {exc}")
                 info["error"] = str(exc)
                 objects_info.append(info)
                 continue

@@ -121,6 +121,3 @@ def sample_surface(geoms: list[CollisionGeom], n: int, rng: np.random.Generator)
         if len(sel):
             pts[sel], nrm[sel] = sample_geom_surface(g, len(sel), rng)
     return pts, nrm, which
-
-
-# ------------------------------------------------------------ signed distance (torch)

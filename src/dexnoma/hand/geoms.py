@@ -113,7 +113,7 @@ def collision_geoms_from_mjmodel(model, body_ids: list[int]) -> list[CollisionGe
     return geoms
 
 
-# ---------------------------------------------------------------- surface sampling (numpy)
+# ---------------------------------------------------------------- signed distance (torch)
 
 
 @dataclass(frozen=True)

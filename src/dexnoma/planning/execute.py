@@ -28,7 +28,7 @@ from mujoco import rollout as mj_rollout
 from dexnoma.errors import ConfigError
 from dexnoma.planning.trajectory import JointTrajectory
 from dexnoma.planning.world import ObjectPlacement, table_direction
-from dexnoma.sim.rollouts import ACTUATORS, STATE_SPEC, get_state, warning_names
+from dexnoma.sim.rollouts import ACTUATORS, STATE_SPEC, get_state, state_slices, warning_names
 from dexnoma.sim.scene import Scene
 from dexnoma.sim.trial import push_outcome, quat_angle_deg, tilt_deg, warning_trouble
 
@@ -161,7 +161,7 @@ def execute(
     t = step_times[checks]
     in_push = (t_push[0] <= t) & (t <= t_push[1])
     before = t < t_push[0]
-    qp = slice(1, 1 + model.nq)
+    qp, _ = state_slices(model)
     at = state[checks, qp]  # (K, nq)
     collisions = _collision_names(scene, sens[checks], cfg.collision_depth, before)
     track_err = float(np.abs(at[:, scene.arm_qpos] - targets[checks]).max()) if len(t) else 0.0

@@ -49,8 +49,8 @@ from dexnoma.sim.scene import (
     Scene,
     SceneConfig,
     _add_object,
-    _index_scene,
     _mount_floating,
+    index_scene,
     pose_to_pos_quat,
 )
 from dexnoma.sim.trial import NumericalGuard, TrialResult, quat_angle_deg
@@ -190,7 +190,7 @@ def build_dgb_scene(
     if config.object_mass is not None:
         model.body_inertia[obj] *= config.object_mass / model.body_mass[obj]
         model.body_mass[obj] = config.object_mass
-    return _index_scene(model, _scene_config(config), hspec, "floating")
+    return index_scene(model, _scene_config(config), hspec, "floating")
 
 
 def _scene_config(config: DexGraspBenchConfig) -> SceneConfig:
@@ -231,16 +231,12 @@ def grasp_stages(
     return pre, grasp, squeeze
 
 
-def _wrist(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return pose_to_pos_quat(pose)
-
-
 def _move(scene: Scene, data, a: np.ndarray, b: np.ndarray, config: DexGraspBenchConfig) -> None:
     """DexGraspBench's ``control_hand_with_interp``: ``interp_targets`` targets from ``a``
     to ``b`` (excluding ``a``), wrist slerped, each held for ``interp_steps`` steps."""
     n = config.interp_targets
     s = np.linspace(0.0, 1.0, n + 1)[1:]
-    (pa, qa), (pb, qb) = _wrist(a), _wrist(b)
+    (pa, qa), (pb, qb) = pose_to_pos_quat(a), pose_to_pos_quat(b)
     same_wrist = np.allclose(pose_matrix(a), pose_matrix(b))
     if not same_wrist:
         rots = Slerp([0.0, 1.0], Rotation.from_quat(np.stack([qa, qb]), scalar_first=True))(s)

@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 
 from dexnoma.sim.grasp import finger_chains, scene_contacts
-from dexnoma.sim.scene import Scene
+from dexnoma.sim.scene import HAND_PREFIX, Scene
 
 
 @dataclass(frozen=True)
@@ -70,7 +70,7 @@ def dgb_metrics(
         "contact_consis": float(max(per_finger) - min(per_finger)),
     }
     tips = {
-        mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, "hand/" + t)
+        mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_BODY, HAND_PREFIX + t)
         for t in scene.hand.tip_bodies
     }
     points, normals = [], []

@@ -63,8 +63,9 @@ def grasp_scene(sim, kind: str) -> Scene:
 
 def _per_thread(sim, kind: str):
     """``() -> (scene, data)`` of this thread: the grasp trials change a scene's object
-    margins for a moment (``sim.grasp.scene_contacts``), so threads do not share one."""
-    local = threading.local()
+    margins for a moment (``sim.grasp.scene_contacts``), so threads do not share one. Kept
+    on ``sim`` like :func:`grasp_scene`, so a thread builds each scene once per object."""
+    local = sim.__dict__.setdefault("_grasp_thread_scenes", {}).setdefault(kind, threading.local())
 
     def get():
         if getattr(local, "scene", None) is None:

@@ -39,6 +39,7 @@ from dexnoma.sim.rollouts import (
     Recording,
     RolloutRunner,
     get_state,
+    state_slices,
 )
 from dexnoma.sim.scene import Scene
 from dexnoma.sim.trial import (
@@ -155,7 +156,7 @@ def _judge(scene, cfg: PushConfig, start: _Start, rec: Recording, guard: Numeric
     n_settle, n_push, n_hold = cfg.num_steps(model.opt.timestep)
     ks = check_steps(n_settle + n_push + n_hold, cfg.check_every)
     at = rec.state[ks - 1]  # (K, nstate) at the checks
-    qp, qv = slice(1, 1 + model.nq), slice(1 + model.nq, 1 + model.nq + model.nv)
+    qp, qv = state_slices(model)
     warned_from = int(np.searchsorted(ks, rec.steps))  # first check at/after the warning
     last, trouble = recorded_trouble(at[:, qp], at[:, qv], warned_from, rec.warnings, guard)
     seen = slice(0, min(last + 1, len(ks)))  # the checks the trial got through

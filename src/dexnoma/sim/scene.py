@@ -49,7 +49,6 @@ from dexnoma.sim.scene_index import (
     SENSOR_HAND_TABLE,
     TABLE_GEOM,
     Scene,
-    _index_scene,
     index_scene,
     pose_to_pos_quat,
 )
@@ -72,7 +71,6 @@ __all__ = [
     "MountFn",
     "Scene",
     "SceneConfig",
-    "_index_scene",
     "add_contact_sensors",
     "build_scene",
     "index_scene",

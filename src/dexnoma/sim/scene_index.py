@@ -211,9 +211,6 @@ def index_scene(model, config: SceneConfig, hspec: HandSpec, mount: str) -> Scen
     )
 
 
-_index_scene = index_scene  # the name other modules of this package import
-
-
 def _sensor_adr(model, name: str) -> int:
     i = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
     return int(model.sensor_adr[i]) if i >= 0 else -1

@@ -22,7 +22,6 @@ from dexnoma.sim.grasp import GraspConfig
 from dexnoma.sim.grasp_validate import (
     grasp_items,
     grasp_metric_labels,
-    grasp_scene,
     grasp_summary,
     grasp_trial,
 )
@@ -65,10 +64,6 @@ class ObjectSim:
     ) -> ObjectSim:
         scene = build_scene(mesh, parts, config.scene, hand=config.hand)
         return cls(scene, mesh, tuple(parts), config)
-
-    @property
-    def force_scene(self) -> Scene:
-        return grasp_scene(self, "force")
 
 
 def simulate(

@@ -64,7 +64,7 @@ class LinkPoints:
         rot = link_rot.index_select(1, self.link)
         return (rot @ self.center[..., None]).squeeze(-1) + link_pos.index_select(1, self.link)
 
-    def _candidates(self, link_rot, link_pos, pose: Tensor, row: Tensor):
+    def _candidates(self, pose: Tensor, row: Tensor):
         """The points of link rows ``row (M,)`` of poses ``pose (M,)``: their pose index,
         link and link-frame coordinates, ``(N,)``, ``(N,)``, ``(N, 3)``."""
         n = self.count[row]
@@ -84,7 +84,7 @@ class LinkPoints:
         with torch.no_grad():
             c = self.sphere_centers(link_rot, link_pos)
             pose, row = torch.nonzero(near_link(c), as_tuple=True)
-            pose_n, link_n, local = self._candidates(link_rot, link_pos, pose, row)
+            pose_n, link_n, local = self._candidates(pose, row)
             x = self._transform(link_rot, link_pos, pose_n, link_n, local)
             keep = near_point(x).nonzero().flatten()
             pose_n, link_n, local = pose_n[keep], link_n[keep], local[keep]
@@ -156,16 +156,6 @@ class LinkSpheres:
         for i, m in enumerate(members):
             table[i, : len(m)] = m
         return cls(links, torch.stack(centers), torch.stack(radii), table, g_half, g_radius)
-
-    def to(self, dtype=None, device=None) -> LinkSpheres:
-        return LinkSpheres(
-            self.link.to(device),
-            self.center.to(dtype=dtype, device=device),
-            self.radius.to(dtype=dtype, device=device),
-            self.geoms.to(device),
-            self.geom_half.to(dtype=dtype, device=device),
-            self.geom_radius.to(dtype=dtype, device=device),
-        )
 
 
 def object_in_hand(
