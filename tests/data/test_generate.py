@@ -148,3 +148,34 @@ def test_torch_dataset_and_retrieval(reference):
     assert index.nearest(index.bps[0]) == 0
     with pytest.raises(ConfigError, match="unknown split"):
         PoseDataset(out, "holdout")
+
+
+def test_recipe_options_reach_the_synthesis_and_bad_ones_are_refused():
+    c = GenerateConfig(
+        iterations=200, schedule="compressed", weights={"dir": 200.0, "arm": 100.0}, ff_form="spread"
+    )
+    opt, energy = c.optimizer(), c.energy()
+    assert opt.iterations == 200 and opt.annealing_period == 3 and opt.step_period == 5
+    assert energy.weights.dir == 200.0 and energy.weights.arm == 100.0
+    assert energy.weights.pen == 300.0 and energy.ff_form == "spread"
+    assert GenerateConfig().energy() is None and GenerateConfig().optimizer().annealing_period == 30
+    for bad in (
+        GenerateConfig(schedule="fast"),
+        GenerateConfig(ff_form="cone"),
+        GenerateConfig(weights={"wdir": 1.0}),
+    ):
+        with pytest.raises(ConfigError):
+            bad.validate_recipe()
+
+
+def test_several_object_sources_and_duplicate_ids(objects_dir, tmp_path):
+    from dexnoma.data.units import list_objects
+
+    other = tmp_path / "other"
+    other.mkdir()
+    trimesh.creation.icosphere(radius=0.04).export(other / "ball.obj")
+    entries = list_objects(f"{objects_dir},{other}", tmp_path)
+    assert [e.object_id for e in entries] == ["box", "broken", "cylinder", "ball"]
+    shutil.copy(objects_dir / "box.obj", other / "box.obj")
+    with pytest.raises(ConfigError, match="two sources"):
+        list_objects(f"{objects_dir},{other}", tmp_path)

@@ -145,3 +145,24 @@ def test_real_scans_decompose(shared_objects: Path, tmp_path: Path) -> None:
         for part in result.parts:
             assert np.all(part.bounds[0] >= lo - pad) and np.all(part.bounds[1] <= hi + pad)
     assert len(os.listdir(tmp_path)) >= 1
+
+
+def test_a_native_coacd_abort_fails_the_mesh_not_the_process(shared_objects: Path) -> None:
+    """pybullet random shape 000 makes CoACD 1.0 call std::terminate with preprocessing
+    "auto"; the child dies, the caller gets a MeshError, the retry with the manifold
+    preprocessing on decomposes it."""
+    from dataclasses import asdict
+
+    from dexnoma.errors import MeshError
+    from dexnoma.objects.coacd_process import run_isolated
+    from dexnoma.objects.load import load_object
+
+    mesh, _ = load_object(shared_objects / "pybullet_random" / "000.obj")
+    try:
+        run_isolated(mesh.vertices, mesh.faces, asdict(CoacdConfig()))
+    except MeshError as exc:
+        assert "CoACD failed" in str(exc) and "\n" not in str(exc)
+    else:
+        pytest.skip("this CoACD build no longer aborts on the mesh")
+    parts = convex_decomposition(mesh, use_cache=False).parts
+    assert len(parts) >= 1 and all(is_convex(p) for p in parts)

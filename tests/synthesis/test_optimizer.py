@@ -34,6 +34,19 @@ def test_schedules_table_iv():
     assert step_size(50, cfg) == pytest.approx(0.005 * 0.95)
 
 
+def test_compressed_schedule_ends_where_2000_steps_end():
+    full = OptimizerConfig()
+    for n in (200, 500, 1000):
+        c = OptimizerConfig(iterations=n).compressed()
+        assert c.iterations == n
+        assert c.annealing_period == int(30 * n / 2000) and c.step_period == int(50 * n / 2000)
+        cold, small = temperature(1999, full), step_size(1999, full)  # 0.6, 0.0001
+        assert 0.95**8 * cold < temperature(n - 1, c) <= cold
+        assert 0.95**8 * small < step_size(n - 1, c) <= small
+    assert OptimizerConfig().compressed() == full  # 2000 steps: the schedule as written
+    assert OptimizerConfig(iterations=10).compressed().annealing_period == 1
+
+
 def test_energy_falls_and_acceptance_anneals(setup):
     energy, pose = setup
     cfg = OptimizerConfig(iterations=150)

@@ -92,6 +92,18 @@ def test_contact_spread_and_palm_distance():
     assert terms.palm_to_contact(x, palm).item() == pytest.approx(0.11 / 3)
 
 
+def test_unbounded_contact_spread_is_minus_the_pairwise_distances():
+    x = torch.tensor([[[0.0, 0, 0], [0.03, 0, 0], [0.0, 0.04, 0]]], dtype=f64, requires_grad=True)
+    e = terms.contact_spread_unbounded(x)
+    assert e.item() == pytest.approx(-(0.03 + 0.04 + 0.05))
+    # it never stops pushing apart: the gradient moves every point away from the others
+    (g,) = torch.autograd.grad(e.sum(), x)
+    assert g[0, 1, 0] < 0 and g[0, 2, 1] < 0
+    far = x.detach() * 10
+    assert terms.contact_spread_unbounded(far).item() < e.item()
+    assert terms.contact_spread(far, 0.02).item() == 0.0
+
+
 def test_self_penetration_equals_dense_sum():
     """The culled sum equals Σ over every listed pair, in value and gradient."""
     gen = torch.Generator().manual_seed(0)

@@ -13,13 +13,31 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--objects",
         required=True,
-        help="folder of meshes, or procedural:N[:SEED] for built-in objects",
+        help="folder of meshes, or procedural:N[:SEED] for built-in objects; several "
+        "joined by commas (object ids, the file stems, must then be unique)",
     )
     p.add_argument("--out", required=True, help="dataset folder (re-run to resume)")
     p.add_argument("--directions", type=int, default=8, help="directions per object (8)")
     p.add_argument("--scales", default="1", help="comma-separated object scales (1)")
     p.add_argument("--poses", type=int, default=64, help="optimised poses per unit (64)")
     p.add_argument("--iters", type=int, default=500, help="optimiser steps per unit (500)")
+    p.add_argument(
+        "--schedule",
+        choices=("table4", "compressed"),
+        default="table4",
+        help="annealing: Table IV as written, or its decay compressed to --iters",
+    )
+    p.add_argument(
+        "--weights",
+        default="",
+        help="energy weight overrides NAME=VALUE,... (e.g. dir=200,arm=100)",
+    )
+    p.add_argument(
+        "--ff",
+        choices=("hinge", "spread"),
+        default="hinge",
+        help="E_ff: 2 cm hinge, or Get a Grip's unbounded spread",
+    )
     p.add_argument("--no-augment", action="store_true", help="skip Halton augmentation")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--backend", default="local", help="local (process pool) or ray")
@@ -55,6 +73,9 @@ def _generate(args) -> int:
         seed=args.seed,
         poses_per_unit=args.poses,
         iterations=args.iters,
+        schedule=args.schedule,
+        weights=_weights(args.weights),
+        ff_form=args.ff,
         augment=not args.no_augment,
     )
     summary = generate(
@@ -73,6 +94,22 @@ def _generate(args) -> int:
             f"units in {summary['out']} ({summary['seconds']:.0f} s)\n"
         )
     return 0
+
+
+def _weights(text: str) -> dict:
+    """``"dir=200,arm=100"`` → ``{"dir": 200.0, "arm": 100.0}``."""
+    from dexnoma.errors import ConfigError
+
+    out = {}
+    for item in filter(None, (x.strip() for x in text.split(","))):
+        name, _, value = item.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise ConfigError(
+                f"--weights {text!r}: use NAME=VALUE pairs joined by commas, e.g. dir=200,arm=100"
+            ) from None
+    return out
 
 
 def _stats(args) -> int:

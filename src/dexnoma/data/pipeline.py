@@ -15,7 +15,7 @@ import numpy as np
 
 from dexnoma.data.shards import Shard
 from dexnoma.data.units import UnitSpec
-from dexnoma.errors import DexnomaError
+from dexnoma.errors import ConfigError, DexnomaError
 
 GENERATOR_VERSION = "1"
 
@@ -31,6 +31,9 @@ class GenerateConfig:
     hand: str = "allegro"
     poses_per_unit: int = 64
     iterations: int = 500
+    schedule: str = "table4"  # "table4" (as written) or "compressed" (to the budget)
+    weights: dict = field(default_factory=dict)  # overrides of EnergyWeights fields
+    ff_form: str = "hinge"  # E_ff: "hinge" or "spread" (Get a Grip)
     augment: bool = True
     bps_cloud_points: int = 4096
     split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)
@@ -38,6 +41,35 @@ class GenerateConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    def optimizer(self):
+        """The synthesis optimiser of this recipe (Table IV, compressed if asked)."""
+        from dexnoma.synthesis.optimizer import OptimizerConfig
+
+        opt = OptimizerConfig(iterations=self.iterations)
+        return opt.compressed() if self.schedule == "compressed" else opt
+
+    def energy(self):
+        """The synthesis energy of this recipe, or ``None`` for the task's default."""
+        from dexnoma.synthesis.energy import EnergyConfig, EnergyWeights
+
+        if not self.weights and self.ff_form == "hinge":
+            return None
+        if self.task == "grasp":
+            raise ConfigError("weights and ff_form apply to push and pull recipes")
+        names = {f.name for f in dataclasses.fields(EnergyWeights)}
+        unknown = sorted(set(self.weights) - names)
+        if unknown:
+            raise ConfigError(f"unknown energy weight(s) {unknown}; valid: {sorted(names)}")
+        weights = dataclasses.replace(EnergyWeights(), **self.weights)
+        return EnergyConfig(weights=weights, ff_form=self.ff_form)
+
+    def validate_recipe(self) -> None:
+        if self.schedule not in ("table4", "compressed"):
+            raise ConfigError(f"schedule must be table4 or compressed, got {self.schedule!r}")
+        if self.ff_form not in ("hinge", "spread"):
+            raise ConfigError(f"ff_form must be hinge or spread, got {self.ff_form!r}")
+        self.energy()
 
 
 def rotate_about_z(angle: float) -> np.ndarray:
@@ -84,7 +116,6 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
     from dexnoma.objects.bps import bps_encode
     from dexnoma.objects.pointcloud import sample_surface
     from dexnoma.sim.validate import ObjectSim, ValidateConfig, validate
-    from dexnoma.synthesis.optimizer import OptimizerConfig
     from dexnoma.synthesis.run import SynthesisConfig, synthesize
 
     seed = meta["seed"]
@@ -100,7 +131,8 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
             hand=config.hand,
             seed=seed,
             batch_size=config.poses_per_unit,
-            optimizer=OptimizerConfig(iterations=config.iterations),
+            optimizer=config.optimizer(),
+            energy=config.energy(),
         ),
         collision_parts=parts,
     )

@@ -61,6 +61,7 @@ def generate(
         raise ConfigError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
     t0 = time.perf_counter()
     folder = Path(out)
+    config.validate_recipe()
     recipe = _check_config(folder, objects_spec, config)
     objects = list_objects(objects_spec, folder, seed=config.seed)
     units = list_units(objects, config.directions, config.scales)

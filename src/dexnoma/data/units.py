@@ -57,11 +57,27 @@ def direction_angles(k: int) -> list[float]:
 
 
 def list_objects(spec: str | os.PathLike, workdir: Path, seed: int = 0) -> list[ObjectEntry]:
-    """Objects of a run from a mesh folder or ``procedural:N[:SEED]``.
+    """Objects of a run from a mesh folder or ``procedural:N[:SEED]``, or several of them
+    joined by commas (in that order; object ids must be unique across them).
 
     Procedural objects are written (once) to ``workdir/objects``.
     """
     text = str(spec)
+    if "," in text:
+        entries = [e for part in text.split(",") for e in list_objects(part, workdir, seed)]
+        seen: dict[str, str] = {}
+        for e in entries:
+            if e.object_id in seen:
+                raise ConfigError(
+                    f"object id {e.object_id!r} is in two sources ({seen[e.object_id]} and "
+                    f"{e.path}); rename one or run them as separate datasets"
+                )
+            seen[e.object_id] = e.path
+        return entries
+    return _list_one(text, workdir, seed)
+
+
+def _list_one(text: str, workdir: Path, seed: int) -> list[ObjectEntry]:
     if text.startswith("procedural:"):
         parts = text.split(":")
         try:

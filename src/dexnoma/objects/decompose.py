@@ -114,12 +114,18 @@ def is_convex(mesh: trimesh.Trimesh) -> bool:
 
 
 def _run_coacd(mesh: trimesh.Trimesh, config: CoacdConfig) -> list[tuple[np.ndarray, np.ndarray]]:
-    import coacd
+    """CoACD in a child process (``coacd_process``: a native abort fails this mesh only);
+    if it dies with preprocessing ``auto``, once more with the manifold preprocessing on."""
+    from dexnoma.errors import MeshError
+    from dexnoma.objects.coacd_process import run_isolated
 
-    coacd.set_log_level("error")  # CoACD logs to stdout otherwise, which --json needs clean
-    params = asdict(config)
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), **params)
-    return [(np.asarray(v, dtype=float), np.asarray(f, dtype=np.int64)) for v, f in parts]
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    try:
+        return run_isolated(v, f, asdict(config))
+    except MeshError:
+        if config.preprocess_mode != "auto":
+            raise
+        return run_isolated(v, f, {**asdict(config), "preprocess_mode": "on"})
 
 
 def _save_parts(path: Path, key: str, parts: list[tuple[np.ndarray, np.ndarray]]) -> None:

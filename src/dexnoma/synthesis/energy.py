@@ -46,12 +46,15 @@ class EnergyConfig:
     ``standoff``: target signed distance of the selected contacts (m); a pre-contact pose
     hovers just off the surface so that it does not start in penetration.
     ``contact_min_separation``: δ of the contact-spread term E_ff (m).
+    ``ff_form``: ``"hinge"`` (E_ff = Σ max(0, δ − ‖x_i − x_j‖)) or ``"spread"`` (Get a
+    Grip's −Σ ‖x_i − x_j‖).
     ``num_hand_points`` / ``num_object_points``: surface samples for the penetration terms.
     """
 
     weights: EnergyWeights = EnergyWeights()
     standoff: float = 0.002
     contact_min_separation: float = 0.02
+    ff_form: str = "hinge"
     num_hand_points: int = 512
     num_object_points: int = 256
     use_direction: bool = True
@@ -168,7 +171,11 @@ class Energy:
             ),
             "tpen": self.link_points.table_penetration(rot, pos),
             "spen": self.keypoint_pairs.penetration(rot, pos),
-            "ff": terms.contact_spread(x, cfg.contact_min_separation),
+            "ff": (
+                terms.contact_spread_unbounded(x)
+                if cfg.ff_form == "spread"
+                else terms.contact_spread(x, cfg.contact_min_separation)
+            ),
             "fp": terms.palm_to_contact(x, palm_center),
         }
         if cfg.use_direction and self.u_dir is not None:

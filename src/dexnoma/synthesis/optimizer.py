@@ -12,6 +12,7 @@ paper's μ = 0.98 means what it meant there.)
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,6 +37,18 @@ class OptimizerConfig:
     step_decay: float = 0.95
     num_contacts: int = 4
     iterations: int = 2000
+
+    def compressed(self) -> OptimizerConfig:
+        """The Table IV schedule squeezed into ``iterations``: both decay periods scaled by
+        ``iterations / 2000`` (rounded down), so that any budget ends at least as cold
+        (T ≈ 0.6) and with as small a step as 2000 steps of the schedule as written
+        (``docs/synthesis.md``)."""
+        f = self.iterations / 2000
+        return dataclasses.replace(
+            self,
+            step_period=max(1, int(self.step_period * f)),
+            annealing_period=max(1, int(self.annealing_period * f)),
+        )
 
 
 @dataclass

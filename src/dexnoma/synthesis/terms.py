@@ -91,6 +91,14 @@ def contact_spread(contact_points: Tensor, min_separation: float) -> Tensor:
     return (min_separation - gap).clamp_min(0).sum(-1)
 
 
+def contact_spread_unbounded(contact_points: Tensor) -> Tensor:
+    """E_ff as Get a Grip defines it: −Σ_{i<j} ‖x_i − x_j‖, a spread that always pushes
+    the selected contacts apart (no distance at which it stops). ``(B, n, 3)`` → ``(B,)``."""
+    n = contact_points.shape[1]
+    i, j = torch.triu_indices(n, n, offset=1, device=contact_points.device)
+    return -(contact_points[:, i] - contact_points[:, j]).norm(dim=-1).sum(-1)
+
+
 def palm_to_contact(contact_points: Tensor, palm_center: Tensor) -> Tensor:
     """E_fp (Get a Grip's palm-to-contact distance): mean ‖x_i − palm centre‖.
 
