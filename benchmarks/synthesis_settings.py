@@ -187,7 +187,8 @@ def main() -> None:
             results_path.write_text(json.dumps(done, indent=1))
         r = done[s.name]
         print(
-            f"{s.name}: yield {100 * r['yield']:.1f} %, after aug {100 * r['yield_after_aug']:.0f} %,"
+            f"{s.name}: yield {100 * r['yield']:.1f} %,"
+            f" after aug {100 * r['yield_after_aug']:.0f} %,"
             f" reach {100 * r['reach']:.0f} %, {r['unit_seconds']:.0f} s"
             f" (OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')})",
             flush=True,

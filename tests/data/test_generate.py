@@ -151,9 +151,8 @@ def test_torch_dataset_and_retrieval(reference):
 
 
 def test_recipe_options_reach_the_synthesis_and_bad_ones_are_refused():
-    c = GenerateConfig(
-        iterations=200, schedule="compressed", weights={"dir": 200.0, "arm": 100.0}, ff_form="spread"
-    )
+    weights = {"dir": 200.0, "arm": 100.0}
+    c = GenerateConfig(iterations=200, schedule="compressed", weights=weights, ff_form="spread")
     opt, energy = c.optimizer(), c.energy()
     assert opt.iterations == 200 and opt.annealing_period == 3 and opt.step_period == 5
     assert energy.weights.dir == 200.0 and energy.weights.arm == 100.0
