@@ -43,6 +43,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--backend", default="local", help="local (process pool) or ray")
     p.add_argument("--workers", type=int, default=None, help="parallel units (all cores)")
     p.add_argument("--ray-address", default=None, help="an existing Ray cluster")
+    p.add_argument(
+        "--packs",
+        default=None,
+        metavar="PACKS",
+        help="packs folder: its units count as finished; new units are packed into it",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
     p.set_defaults(func=_generate)
 
@@ -54,6 +60,18 @@ def register(subparsers: Any) -> None:
     s.add_argument("--out", required=True, help="folder for PNG plots and stats.json")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=_stats)
+    k = sub.add_parser("pack", help="finished shards into compact, checksummed packs (git)")
+    k.add_argument("dataset", metavar="DATASET")
+    k.add_argument("--into", required=True, metavar="PACKS", help="packs folder")
+    k.add_argument("--max-units", type=int, default=None, help="pack at most N units")
+    k.add_argument("--json", action="store_true")
+    k.set_defaults(func=_pack)
+    u = sub.add_parser("unpack", help="a dataset (config.json, data.zarr) from packs")
+    u.add_argument("packs", metavar="PACKS")
+    u.add_argument("--out", required=True, metavar="DATASET", help="dataset folder")
+    u.add_argument("--partial", action="store_true", help="accept an unfinished campaign")
+    u.add_argument("--json", action="store_true")
+    u.set_defaults(func=_unpack)
 
 
 def _generate(args) -> int:
@@ -78,14 +96,13 @@ def _generate(args) -> int:
         ff_form=args.ff,
         augment=not args.no_augment,
     )
-    summary = generate(
-        args.objects,
-        args.out,
-        config,
-        backend=args.backend,
-        workers=args.workers,
-        ray_address=args.ray_address,
-    )
+    kwargs = dict(backend=args.backend, workers=args.workers, ray_address=args.ray_address)
+    if args.packs:
+        from dexnoma.data.packs import generate_packed
+
+        summary = generate_packed(args.objects, args.out, config, args.packs, **kwargs)
+    else:
+        summary = generate(args.objects, args.out, config, **kwargs)
     if args.json:
         print_json(summary)
     else:
@@ -123,4 +140,35 @@ def _stats(args) -> int:
             f"{summary['num_poses']} poses over {summary['num_objects']} objects; "
             f"plots in {args.out}\n"
         )
+    return 0
+
+
+def _pack(args) -> int:
+    from dexnoma.data.packs import pack_units, read_manifest
+
+    new = pack_units(args.dataset, args.into, max_units=args.max_units)
+    totals = read_manifest(args.into)["totals"]
+    summary = {"packs": args.into, "new": [p.name for p in new], **totals}
+    return _emit(
+        args,
+        summary,
+        f"{len(new)} new pack(s); {args.into} holds {totals['units']} units, "
+        f"{totals['successful_poses']} successful poses, {totals['bytes'] / 1e6:.1f} MB",
+    )
+
+
+def _unpack(args) -> int:
+    from dexnoma.data.packs import unpack
+
+    s = unpack(args.packs, args.out, partial=args.partial)
+    text = f"{s['num_poses']} successful poses from {s['num_units']} units in {s['store']}"
+    return _emit(args, s, text)
+
+
+def _emit(args, summary: dict, text: str) -> int:
+    """The summary as one JSON line with ``--json``, else ``text``."""
+    if args.json:
+        print_json(summary)
+    else:
+        sys.stdout.write(text + "\n")
     return 0

@@ -15,13 +15,14 @@ import json
 import os
 import sys
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 from dexnoma import __version__
 from dexnoma.atomic import atomic_write_text
 from dexnoma.data.backends import BACKENDS, run_local, run_ray
 from dexnoma.data.pipeline import GENERATOR_VERSION, GenerateConfig
-from dexnoma.data.shards import read_shard, shard_path, write_shard
+from dexnoma.data.shards import Shard, read_shard, shard_path, write_shard
 from dexnoma.data.store import consolidate
 from dexnoma.data.units import list_objects, list_units
 from dexnoma.errors import ConfigError
@@ -55,8 +56,14 @@ def generate(
     workers: int | None = None,
     ray_address: str | None = None,
     show_progress: bool = True,
+    skip_units: Mapping[str, Shard] | None = None,
 ) -> dict:
-    """Run (or resume) a dataset generation; returns the JSON summary."""
+    """Run (or resume) a dataset generation; returns the JSON summary.
+
+    ``skip_units`` (unit id → shard, e.g. ``packs.packed_shards``): units finished
+    elsewhere; they are not rerun, need no shard file, and their shard is consolidated
+    when ``shards/`` has no valid one.
+    """
     if backend not in BACKENDS:
         raise ConfigError(f"unknown backend {backend!r}; valid: {', '.join(BACKENDS)}")
     t0 = time.perf_counter()
@@ -67,6 +74,9 @@ def generate(
     units = list_units(objects, config.directions, config.scales)
     shard_dir = folder / "shards"
     shards = {u.unit_id: read_shard(shard_path(shard_dir, u.unit_id)) for u in units}
+    for uid, shard in (skip_units or {}).items():
+        if uid in shards and shards[uid] is None:
+            shards[uid] = shard
     todo = [u for u in units if shards[u.unit_id] is None]
     workers = workers or os.cpu_count() or 1
     bar = _progress(len(units), len(units) - len(todo), show_progress)

@@ -1,0 +1,384 @@
+"""Packs: a dataset's finished units as compact, checksummed ``.npz`` files for git.
+
+    pack_units("datasets/big", "data/packs/big")        # ship what is finished
+    generate_packed("procedural:1000", "datasets/big", config, "data/packs/big")  # resume
+
+A pack ``PACKS/pack_00000.npz`` (``np.savez_compressed``) holds up to ``units_per_pack``
+units (or about 15 MB) in the runner's unit order:
+
+- per unit ``(U,)``: ``unit_id``, ``object_id``, ``path``, ``error`` (str, ``''`` if
+  none), ``scale``, ``direction_angle``, ``seconds`` (float32), ``direction_index``
+  (int16), ``num_poses``, ``num_success``, ``unit_index`` (int32, the unit's row in the
+  recipe's unit list), ``seed`` (int64); ``bps`` ``(U, 4096)`` float16 (NaN for a unit
+  with an error);
+- per pose ``(N,)``: ``pose`` ``(N, 25)`` float16 (direction-canonical frame), ``unit``
+  (int32 row within the pack), ``success``, ``augmented`` (bool), ``source_index``
+  (int16), ``reason`` (uint8 code into ``reason_names``), ``energy`` (float16);
+- ``metric_columns``: ``"name:dtype"`` of the shard columns packs leave out (simulation
+  metrics, energy terms); read back they are NaN (float), False (bool) or −1 (int).
+
+``PACKS/manifest.json`` holds the format version, the recipe (the dataset's
+``config.json`` less ``dexnoma_version``), the recipe's number of units, and per pack its
+file name, SHA-256, size, counts and unit ids, plus totals. It is rewritten (atomically)
+after each pack, so a pack file not in it is an interrupted write and is overwritten.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from dexnoma.atomic import atomic_path, atomic_write_text
+from dexnoma.data.pipeline import GENERATOR_VERSION, GenerateConfig
+from dexnoma.data.shards import Shard, read_shard, shard_path
+from dexnoma.data.units import UnitSpec, list_objects, list_units
+from dexnoma.errors import ConfigError
+
+PACKS_VERSION = 1
+MANIFEST = "manifest.json"
+UNITS_PER_PACK = 200
+PACK_BYTES = 15_000_000  # estimated (float16 bytes) size at which a pack is closed
+_POSE_KEYS = ("pose", "success", "augmented", "source_index", "reason", "energy", "bps")
+_FILL = {"f": np.nan, "b": False, "i": -1, "u": 0, "U": ""}
+
+
+def run_recipe(objects_spec: str, config: GenerateConfig) -> dict:
+    """The recipe of a run as the runner records it in ``config.json`` (JSON values)."""
+    recipe = {"objects": str(objects_spec), "generator_version": GENERATOR_VERSION}
+    return json.loads(json.dumps({**recipe, **config.to_dict()}))
+
+
+def dataset_recipe(dataset_dir: str | os.PathLike) -> dict:
+    """``DATASET/config.json`` less ``dexnoma_version``."""
+    path = Path(dataset_dir) / "config.json"
+    if not path.is_file():
+        raise ConfigError(f"{path} not found; DATASET must be a `dexnoma generate --out` folder")
+    recipe = json.loads(path.read_text())
+    recipe.pop("dexnoma_version", None)
+    return recipe
+
+
+def read_manifest(packs_dir: str | os.PathLike, recipe: dict | None = None) -> dict | None:
+    """The manifest of ``packs_dir`` (``None`` if it has none); refuses another recipe."""
+    path = Path(packs_dir) / MANIFEST
+    if not path.is_file():
+        return None
+    manifest = json.loads(path.read_text())
+    if manifest.get("format_version") != PACKS_VERSION:
+        raise ConfigError(
+            f"{path}: packs format {manifest.get('format_version')}, this dexnoma reads "
+            f"{PACKS_VERSION}; re-pack the dataset into a new folder"
+        )
+    if recipe is not None and manifest["recipe"] != recipe:
+        diff = sorted(
+            k for k in {*recipe, *manifest["recipe"]} if recipe.get(k) != manifest["recipe"].get(k)
+        )
+        raise ConfigError(
+            f"{packs_dir} holds another recipe (differs in {', '.join(diff)}); use the "
+            "recipe of its manifest.json to resume, or a new packs folder"
+        )
+    return manifest
+
+
+def packed_unit_ids(packs_dir: str | os.PathLike, recipe: dict) -> set[str]:
+    """Ids of the units in ``packs_dir`` (empty without a manifest); refuses another recipe."""
+    manifest = read_manifest(packs_dir, recipe)
+    return {u for p in manifest["packs"] for u in p["unit_ids"]} if manifest else set()
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_pack(packs_dir: str | os.PathLike, entry: dict) -> dict[str, np.ndarray]:
+    """The arrays of one pack of the manifest, after checking its SHA-256."""
+    path = Path(packs_dir) / entry["file"]
+    fix = f"delete {path} and its entry in {MANIFEST}, then re-run the pack or generate"
+    if not path.is_file():
+        raise ConfigError(f"{path} is listed in {MANIFEST} but missing; {fix}")
+    if _sha256(path) != entry["sha256"]:
+        raise ConfigError(f"{path} does not match its SHA-256 in {MANIFEST}; {fix}")
+    with np.load(path, allow_pickle=False) as z:
+        return {k: np.asarray(z[k]) for k in z.files}
+
+
+def _recipe_units(dataset_dir: Path, recipe: dict) -> list[UnitSpec]:
+    objects = list_objects(recipe["objects"], dataset_dir, seed=recipe["seed"])
+    return list_units(objects, recipe["directions"], tuple(recipe["scales"]))
+
+
+def pack_units(
+    dataset_dir: str | os.PathLike,
+    packs_dir: str | os.PathLike,
+    max_units: int | None = None,
+    units_per_pack: int = UNITS_PER_PACK,
+) -> list[Path]:
+    """Pack the finished shards of ``dataset_dir`` not yet in ``packs_dir``; new pack paths.
+
+    Shards are read (checksums verified) in the runner's unit order; at most ``max_units``
+    are packed. Units with an error are packed too (no poses).
+    """
+    if units_per_pack < 1 or (max_units is not None and max_units < 0):
+        raise ConfigError("units_per_pack must be >= 1 and max_units >= 0")
+    folder, packs = Path(dataset_dir), Path(packs_dir)
+    recipe = dataset_recipe(folder)
+    manifest = read_manifest(packs, recipe) or {
+        "format_version": PACKS_VERSION,
+        "recipe": recipe,
+        "packs": [],
+    }
+    units = _recipe_units(folder, recipe)
+    manifest["units_planned"] = len(units)
+    done = {u for p in manifest["packs"] for u in p["unit_ids"]}
+    written: list[Path] = []
+    batch: list[tuple[int, UnitSpec, Shard]] = []
+    size = 0
+    left = len(units) if max_units is None else max_units
+    for index, unit in enumerate(units):
+        if left == 0:
+            break
+        if unit.unit_id in done:
+            continue
+        shard = read_shard(shard_path(folder / "shards", unit.unit_id))
+        if shard is None:
+            continue
+        batch.append((index, unit, shard))
+        left -= 1
+        size += _estimate(shard)
+        if len(batch) >= units_per_pack or size >= PACK_BYTES:
+            written.append(_flush(packs, manifest, batch))
+            batch, size = [], 0
+    if batch:
+        written.append(_flush(packs, manifest, batch))
+    if not (packs / MANIFEST).is_file():
+        _write_manifest(packs, manifest)
+    return written
+
+
+def _estimate(shard: Shard) -> int:
+    """Bytes of a unit in a pack before compression (an upper bound of its packed size)."""
+    return 2 * 4096 + 64 + 62 * len(shard.arrays.get("pose", ()))
+
+
+def _flush(packs: Path, manifest: dict, batch: list[tuple[int, UnitSpec, Shard]]) -> Path:
+    arrays = pack_arrays(batch)
+    path = packs / f"pack_{len(manifest['packs']):05d}.npz"
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        np.savez_compressed(f, **arrays)
+    manifest["packs"].append(
+        {
+            "file": path.name,
+            "sha256": _sha256(path),
+            "bytes": path.stat().st_size,
+            "num_units": len(batch),
+            "num_poses": int(len(arrays["pose"])),
+            "num_success": int(arrays["success"].sum()),
+            "unit_ids": [u.unit_id for _, u, _ in batch],
+        }
+    )
+    _write_manifest(packs, manifest)
+    return path
+
+
+def _write_manifest(packs: Path, manifest: dict) -> None:
+    entries = manifest["packs"]
+    manifest["totals"] = {
+        "packs": len(entries),
+        "units": sum(p["num_units"] for p in entries),
+        "poses": sum(p["num_poses"] for p in entries),
+        "successful_poses": sum(p["num_success"] for p in entries),
+        "bytes": sum(p["bytes"] for p in entries),
+    }
+    atomic_write_text(packs / MANIFEST, json.dumps(manifest, indent=1))
+
+
+def pack_arrays(batch: Iterable[tuple[int, UnitSpec, Shard]]) -> dict[str, np.ndarray]:
+    """The arrays of one pack from ``(unit_index, unit, shard)`` triples (layout above)."""
+    batch = list(batch)
+    shards = [s for _, _, s in batch]
+    good = [s for s in shards if s.error is None and "pose" in s.arrays]
+    n_bps = good[0].arrays["bps"].shape[0] if good else 4096
+    reasons = sorted({str(r) for s in good for r in s.arrays["reason"]})
+    if len(reasons) > 256:
+        raise ConfigError(
+            f"{len(reasons)} failure reasons do not fit uint8 codes; pack fewer units"
+        )
+    code = {r: i for i, r in enumerate(reasons)}
+    columns = sorted(
+        {f"{k}:{v.dtype.str}" for s in good for k, v in s.arrays.items() if k not in _POSE_KEYS}
+    )
+
+    def per_pose(key: str, dtype) -> np.ndarray:
+        parts = [np.asarray(s.arrays[key]) for s in good]
+        return np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)
+
+    def text(values) -> np.ndarray:
+        return np.array(list(values), dtype=str).astype("U") if batch else np.zeros(0, "U1")
+
+    pose = per_pose("pose", np.float16).reshape(-1, 25)
+    rows = [np.full(len(s.arrays.get("pose", ())), i, np.int32) for i, s in enumerate(shards)]
+    return {
+        "unit_id": text(u.unit_id for _, u, _ in batch),
+        "object_id": text(u.object_id for _, u, _ in batch),
+        "path": text(u.path for _, u, _ in batch),
+        "error": text(s.error or "" for s in shards),
+        "scale": np.array([u.scale for _, u, _ in batch], np.float32),
+        "direction_index": np.array([u.direction_index for _, u, _ in batch], np.int16),
+        "direction_angle": np.array([u.direction_angle for _, u, _ in batch], np.float32),
+        "unit_index": np.array([i for i, _, _ in batch], np.int32),
+        "num_poses": np.array([len(s.arrays.get("pose", ())) for s in shards], np.int32),
+        "num_success": np.array(
+            [int(np.sum(s.arrays.get("success", 0))) for s in shards], np.int32
+        ),
+        "seconds": np.array([s.meta.get("seconds", 0.0) for s in shards], np.float32),
+        "seed": np.array([s.meta.get("seed", -1) for s in shards], np.int64),
+        "bps": np.stack(
+            [np.asarray(s.arrays.get("bps", np.full(n_bps, np.nan))) for s in shards]
+        ).astype(np.float16)
+        if shards
+        else np.zeros((0, n_bps), np.float16),
+        "pose": pose,
+        "unit": np.concatenate(rows) if rows else np.zeros(0, np.int32),
+        "success": per_pose("success", bool),
+        "augmented": per_pose("augmented", bool),
+        "source_index": per_pose("source_index", np.int16),
+        "reason": np.array([code[str(r)] for s in good for r in s.arrays["reason"]], np.uint8),
+        "reason_names": np.array(reasons, dtype=str) if reasons else np.zeros(0, "U1"),
+        "energy": per_pose("energy", np.float16),
+        "metric_columns": np.array(columns, dtype=str) if columns else np.zeros(0, "U1"),
+    }
+
+
+def unit_shards(z: dict[str, np.ndarray], columns: Iterable[str] = ()) -> list[Shard]:
+    """The units of one pack as ``Shard`` s for ``store.consolidate`` (float16 → float32).
+
+    ``columns`` (``"name:dtype"``, besides the pack's own ``metric_columns``) are filled
+    with NaN / False / −1 so packed and fresh shards have the same column set.
+    """
+    cols = sorted({*z["metric_columns"].tolist(), *columns})
+    starts = np.concatenate([[0], np.cumsum(z["num_poses"])])
+    out = []
+    for i, uid in enumerate(z["unit_id"].tolist()):
+        unit = {
+            "object_id": str(z["object_id"][i]),
+            "path": str(z["path"][i]),
+            "scale": float(z["scale"][i]),
+            "direction_index": int(z["direction_index"][i]),
+            "direction_angle": float(z["direction_angle"][i]),
+        }
+        sl = slice(int(starts[i]), int(starts[i + 1]))
+        error = str(z["error"][i])
+        meta = {
+            "unit": unit,
+            "unit_id": uid,
+            "unit_index": int(z["unit_index"][i]),
+            "seed": int(z["seed"][i]),
+            "seconds": float(z["seconds"][i]),
+            "num_poses": sl.stop - sl.start,
+            "num_success": int(z["num_success"][i]),
+            "num_optimised": int((~z["augmented"][sl]).sum()),
+            "num_success_optimised": int((z["success"][sl] & ~z["augmented"][sl]).sum()),
+            "packed": True,
+        }
+        if error:
+            out.append(Shard({}, {**meta, "error": error}))
+            continue
+        n = sl.stop - sl.start
+        arrays = {
+            "pose": z["pose"][sl].astype(np.float32),
+            "success": z["success"][sl].copy(),
+            "augmented": z["augmented"][sl].copy(),
+            "source_index": z["source_index"][sl].astype(np.int32),
+            "reason": z["reason_names"][z["reason"][sl]].astype("<U24")
+            if n
+            else np.zeros(0, "<U24"),
+            "bps": z["bps"][i].astype(np.float32),
+            "energy": z["energy"][sl].astype(np.float32),
+        }
+        for col in cols:
+            name, _, dtype = col.partition(":")
+            arrays[name] = np.full(n, _FILL[np.dtype(dtype).kind], dtype=dtype)
+        out.append(Shard(arrays, meta))
+    return out
+
+
+def packed_shards(packs_dir: str | os.PathLike, recipe: dict | None = None) -> dict[str, Shard]:
+    """Every packed unit as a ``Shard`` (unit id → shard), checksums verified.
+
+    Pass this as ``generate(..., skip_units=...)``: the units count as finished.
+    """
+    manifest = read_manifest(packs_dir, recipe)
+    if manifest is None:
+        return {}
+    packs = [read_pack(packs_dir, entry) for entry in manifest["packs"]]
+    columns = {c for z in packs for c in z["metric_columns"].tolist()}
+    return {s.meta["unit_id"]: s for z in packs for s in unit_shards(z, columns)}
+
+
+def generate_packed(
+    objects_spec: str,
+    out: str | os.PathLike,
+    config: GenerateConfig,
+    packs_dir: str | os.PathLike,
+    **kwargs,
+) -> dict:
+    """Resume a campaign from ``packs_dir``, run the rest into ``out``, pack what is new.
+
+    ``kwargs`` go to ``runner.generate``. The summary gains ``packs`` (new pack files and
+    the manifest's totals).
+    """
+    from dexnoma.data.runner import generate
+
+    skip = packed_shards(packs_dir, run_recipe(objects_spec, config))
+    summary = generate(objects_spec, out, config, skip_units=skip, **kwargs)
+    new = pack_units(out, packs_dir)
+    totals = read_manifest(packs_dir)["totals"]
+    summary["packs"] = {"dir": str(packs_dir), "new": [p.name for p in new], **totals}
+    return summary
+
+
+def unpack(packs_dir: str | os.PathLike, out: str | os.PathLike, partial: bool = False) -> dict:
+    """Write ``out/config.json`` and ``out/data.zarr`` from the packs (no shards needed).
+
+    Refuses an incomplete campaign unless ``partial`` (splits are then drawn over the
+    packed objects only, so they can differ from the finished campaign's).
+    """
+    from dexnoma.data.store import consolidate
+
+    manifest = read_manifest(packs_dir)
+    if manifest is None:
+        raise ConfigError(f"no {MANIFEST} in {packs_dir}; make packs with `dexnoma dataset pack`")
+    recipe = manifest["recipe"]
+    shards = sorted(packed_shards(packs_dir).values(), key=lambda s: s.meta["unit_index"])
+    planned = manifest.get("units_planned", len(shards))
+    if len(shards) < planned and not partial:
+        raise ConfigError(
+            f"{packs_dir} holds {len(shards)} of the recipe's {planned} units; finish the "
+            "campaign with `dexnoma generate --packs`, or pass --partial"
+        )
+    folder = Path(out)
+    config_path = folder / "config.json"
+    if config_path.is_file() and dataset_recipe(folder) != recipe:
+        raise ConfigError(f"{folder} holds another recipe; unpack into a new folder")
+    from dexnoma import __version__
+
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(config_path, json.dumps({**recipe, "dexnoma_version": __version__}, indent=1))
+    units = [UnitSpec(**s.meta["unit"]) for s in shards]
+    store = consolidate(folder, units, shards, recipe, recipe["generator_version"])
+    return {
+        "out": str(folder),
+        "store": str(store),
+        "num_units": len(units),
+        "num_units_planned": planned,
+        "num_poses": int(sum(s.meta["num_success"] for s in shards)),
+    }
