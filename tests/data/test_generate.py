@@ -1,5 +1,6 @@
 """Dataset generation: resume, corrupt shards, Ray, splits, schema, bad objects."""
 
+import json
 import shutil
 
 import numpy as np
@@ -178,3 +179,32 @@ def test_several_object_sources_and_duplicate_ids(objects_dir, tmp_path):
     shutil.copy(objects_dir / "box.obj", other / "box.obj")
     with pytest.raises(ConfigError, match="two sources"):
         list_objects(f"{objects_dir},{other}", tmp_path)
+
+
+def test_cli_grasp_dataset_and_bad_recipe_flags(menagerie_root, objects_dir, tmp_path, capsys):
+    from dexnoma.cli import main
+
+    box = tmp_path / "box"
+    box.mkdir()
+    shutil.copy(objects_dir / "box.obj", box / "box.obj")
+    out = tmp_path / "grasps"
+    argv = ["generate", "--objects", str(box), "--out", str(out), "--task", "grasp"]
+    argv += ["--protocol", "dexgraspbench", "--directions", "1", "--poses", "3", "--iters", "5"]
+    assert main([*argv, "--workers", "1", "--json"]) == 0
+    capsys.readouterr()
+    units, poses = _tables(out)
+    assert len(units["unit_id"]) == 1 and len(poses["pose"]) >= 3
+    assert np.array_equal(poses["reason"] == "ok", poses["success"])  # grasp test's labels
+    assert json.loads((out / "config.json").read_text())["validate"] == {
+        "grasp_protocol": "dexgraspbench"
+    }
+    assert read_table(out, "units")["error"][0] == ""
+    for bad in (
+        ["--task", "push", "--protocol", "dexgraspbench"],
+        ["--weights", "dir200"],
+        ["--weights", "wdir=1"],
+    ):
+        base = ["generate", "--objects", str(box), "--out", str(tmp_path / "x"), *bad]
+        assert main(base) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("dexnoma: error: ") and err.count("\n") == 1, err

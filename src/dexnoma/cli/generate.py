@@ -38,6 +38,18 @@ def register(subparsers: Any) -> None:
         default="hinge",
         help="E_ff: 2 cm hinge, or Get a Grip's unbounded spread",
     )
+    p.add_argument(
+        "--task",
+        choices=("push", "pull", "grasp"),
+        default="push",
+        help="push (default), pull, or grasp (no direction: use --directions 1)",
+    )
+    p.add_argument(
+        "--protocol",
+        choices=("dexnoma", "dexgraspbench"),
+        default="dexnoma",
+        help="grasp test of a grasp dataset (docs/sim.md)",
+    )
     p.add_argument("--no-augment", action="store_true", help="skip Halton augmentation")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--backend", default="local", help="local (process pool) or ray")
@@ -95,7 +107,11 @@ def _generate(args) -> int:
         weights=_weights(args.weights),
         ff_form=args.ff,
         augment=not args.no_augment,
+        task=args.task,
+        validate={"grasp_protocol": args.protocol} if args.protocol != "dexnoma" else {},
     )
+    if args.protocol != "dexnoma" and args.task != "grasp":
+        raise ConfigError("--protocol applies to --task grasp; drop it for push and pull")
     kwargs = dict(backend=args.backend, workers=args.workers, ray_address=args.ray_address)
     if args.packs:
         from dexnoma.data.packs import generate_packed
