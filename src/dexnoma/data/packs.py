@@ -138,6 +138,7 @@ def pack_units(
     }
     units = _recipe_units(folder, recipe)
     manifest["units_planned"] = len(units)
+    manifest["objects_planned"] = sorted({u.object_id for u in units})  # fixes the splits
     done = {u for p in manifest["packs"] for u in p["unit_ids"]}
     written: list[Path] = []
     batch: list[tuple[int, UnitSpec, Shard]] = []
@@ -349,8 +350,9 @@ def generate_packed(
 def unpack(packs_dir: str | os.PathLike, out: str | os.PathLike, partial: bool = False) -> dict:
     """Write ``out/config.json`` and ``out/data.zarr`` from the packs (no shards needed).
 
-    Refuses an incomplete campaign unless ``partial`` (splits are then drawn over the
-    packed objects only, so they can differ from the finished campaign's).
+    Refuses an incomplete campaign unless ``partial``. The splits are drawn over every
+    object of the recipe (``objects_planned``), so a partial unpack puts each object in
+    the split the finished campaign gives it.
     """
     from dexnoma.data.store import consolidate
 
@@ -374,7 +376,14 @@ def unpack(packs_dir: str | os.PathLike, out: str | os.PathLike, partial: bool =
     folder.mkdir(parents=True, exist_ok=True)
     atomic_write_text(config_path, json.dumps({**recipe, "dexnoma_version": __version__}, indent=1))
     units = [UnitSpec(**s.meta["unit"]) for s in shards]
-    store = consolidate(folder, units, shards, recipe, recipe["generator_version"])
+    store = consolidate(
+        folder,
+        units,
+        shards,
+        recipe,
+        recipe["generator_version"],
+        split_objects=manifest.get("objects_planned"),
+    )
     return {
         "out": str(folder),
         "store": str(store),

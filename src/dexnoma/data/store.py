@@ -59,13 +59,15 @@ def consolidate(
     shards: Sequence[Shard],
     config: dict,
     generator_version: str,
+    split_objects: Sequence[str] | None = None,
 ) -> Path:
-    """Write ``folder/data.zarr`` from the shards of ``units`` (same order); atomic swap."""
+    """Write ``folder/data.zarr`` from the shards of ``units`` (same order); atomic swap.
+    ``split_objects``: the objects the splits are drawn over (default those of ``units``;
+    a partial dataset passes its recipe's, so that every object keeps its final split)."""
     import zarr
 
-    splits = assign_splits(
-        [u.object_id for u in units], tuple(config["split_fractions"]), config["seed"]
-    )
+    ids = [u.object_id for u in units] if split_objects is None else list(split_objects)
+    splits = assign_splits(ids, tuple(config["split_fractions"]), config["seed"])
     split_of = {o: s for s, ids in splits.items() for o in ids}
     good = [s for s in shards if s.error is None and "pose" in s.arrays]
     pose_keys = sorted({k for s in good for k in s.arrays if k != "bps"})
