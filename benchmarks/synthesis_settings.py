@@ -56,8 +56,11 @@ class Setting:
 SETTINGS = [
     *(Setting(f"it{n}", n) for n in (200, 500, 1000, 2000)),
     *(Setting(f"it{n}c", n, "compressed") for n in (200, 500, 1000)),
-    Setting("it1000c_w200_100", 1000, "compressed", {"dir": 200.0, "arm": 100.0}),
-    Setting("it1000c_spread", 1000, "compressed", ff_form="spread"),
+    *(
+        Setting(f"it{n}c_w200_100", n, "compressed", {"dir": 200.0, "arm": 100.0})
+        for n in (200, 1000)
+    ),
+    *(Setting(f"it{n}c_spread", n, "compressed", ff_form="spread") for n in (200, 1000)),
 ]
 
 
@@ -147,19 +150,54 @@ def measure(out: Path, objects: str, s: Setting, poses_per_unit: int, reach_samp
     }
 
 
-def table(rows: list[dict]) -> str:
+def unit_yields(folder: Path) -> dict[str, tuple[int, int]]:
+    """unit id → (successful optimised poses, optimised poses)."""
+    units, poses = read_table(folder, "units"), read_table(folder, "poses")
+    opt = ~poses["augmented"]
+    ok = np.bincount(poses["unit"][opt & poses["success"]], minlength=len(units["unit_id"]))
+    n = np.bincount(poses["unit"][opt], minlength=len(units["unit_id"]))
+    return {str(u): (int(a), int(b)) for u, a, b in zip(units["unit_id"], ok, n, strict=True)}
+
+
+def paired_yield_difference(a: dict, b: dict, reps: int = 2000) -> tuple[float, float, float]:
+    """Yield of a − yield of b (points) with a 95 % bootstrap interval over the units."""
+    ids = sorted(set(a) & set(b))
+    ka, na = np.array([a[i] for i in ids]).T
+    kb, nb = np.array([b[i] for i in ids]).T
+    idx = np.random.default_rng(0).integers(0, len(ids), (reps, len(ids)))
+    diff = ka[idx].sum(1) / na[idx].sum(1) - kb[idx].sum(1) / nb[idx].sum(1)
+    lo, hi = np.percentile(diff, [2.5, 97.5])
+    return 100 * (ka.sum() / na.sum() - kb.sum() / nb.sum()), 100 * lo, 100 * hi
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    p, d = k / n, 1 + z * z / n
+    c, h = (p + z * z / (2 * n)) / d, z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return 100 * (c - h), 100 * (c + h)
+
+
+def table(rows: list[dict], out: Path, reference: str) -> str:
     head = (
-        "| setting | iters | schedule | w_dir, w_arm | E_ff | yield | after aug. | "
+        f"| setting | iters | schedule | w_dir, w_arm | E_ff | yield [Wilson 95 %] | "
+        f"Δ yield vs {reference} [95 %, units] | after aug. | "
         "entropy (bits) | joint std (rad) | reach | pose-it / success | unit time (s) |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
+    ref = unit_yields(out / reference) if (out / reference / "data.zarr").exists() else None
     lines = []
     for r in rows:
         w = r["weights"]
+        k = round(r["yield"] * r["optimised"])
+        lo, hi = wilson(k, r["optimised"])
+        delta = "–"
+        if ref is not None and r["setting"] != reference:
+            d, dlo, dhi = paired_yield_difference(unit_yields(out / r["setting"]), ref)
+            delta = f"{d:+.1f} [{dlo:+.1f}, {dhi:+.1f}]"
         lines.append(
             f"| {r['setting']} | {r['iterations']} | {r['schedule']} | "
             f"{w.get('dir', 20):g}, {w.get('arm', 20):g} | {r['ff_form']} | "
-            f"{100 * r['yield']:.1f} % | {100 * r['yield_after_aug']:.0f} % | "
+            f"{100 * r['yield']:.1f} % [{lo:.1f}, {hi:.1f}] | {delta} | "
+            f"{100 * r['yield_after_aug']:.0f} % | "
             f"{r['cluster_entropy_bits']:.2f} | {r['joint_std_rad']:.3f} | "
             f"{100 * r['reach']:.0f} % (n {r['reach_sample']}) | "
             f"{r['pose_iterations_per_success']:,.0f} | {r['unit_seconds']:.0f} |"
@@ -173,6 +211,7 @@ def main() -> None:
     ap.add_argument("--poses", type=int, default=32, help="optimised poses per unit")
     ap.add_argument("--reach-sample", type=int, default=150)
     ap.add_argument("--only", default="", help="comma-separated setting names")
+    ap.add_argument("--reference", default="it200", help="setting the others are compared to")
     args = ap.parse_args()
     out = Path(args.out)
     objects = object_folder(out)
@@ -194,8 +233,9 @@ def main() -> None:
             flush=True,
         )
     rows = [done[s.name] for s in SETTINGS if s.name in done]
-    (out / "table.md").write_text(table(rows))
-    print(table(rows))
+    text = table(rows, out, args.reference)
+    (out / "table.md").write_text(text)
+    print(text)
 
 
 if __name__ == "__main__":
