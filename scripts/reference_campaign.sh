@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The reference dataset campaign (docs/dataset.md, "The reference dataset, v5").
 #
-#   bash scripts/reference_campaign.sh [MINUTES_BETWEEN_COMMITS]
+#   [WORKERS=N] bash scripts/reference_campaign.sh [MINUTES_BETWEEN_COMMITS]
 #
 # Resumes from the packs committed in data/reference (units in them are not rerun), runs
-# the rest of the recipe with every core, and every N minutes (default 10) packs the
+# the rest of the recipe with every core (or WORKERS), and every N minutes (default 10) packs the
 # finished shards into data/reference and commits them, so that a session that ends
 # mid-run loses at most N minutes of work. Run it from the repository root, in the
 # background, with its log in a file:
@@ -22,8 +22,8 @@ commit_packs() {
     git add "$PACKS" && git commit -q -m "Reference dataset: packs as of $(date -u +%H:%M) UTC ($(python3 -c "import json;t=json.load(open('$PACKS/manifest.json'))['totals'];print(t['units'],'units,',t['successful_poses'],'successful poses')"))" -- "$PACKS" || true
 }
 
-dexnoma generate --objects "$OBJECTS" --out "$OUT" --directions 4 --poses 32 --iters 1000 \
-    --schedule compressed --seed 5 --packs "$PACKS" --json &
+dexnoma generate --objects "$OBJECTS" --out "$OUT" --directions 4 --poses 32 --iters 200 \
+    --schedule compressed --ff spread --seed 5 --packs "$PACKS" ${WORKERS:+--workers "$WORKERS"} --json &
 pid=$!
 while kill -0 "$pid" 2>/dev/null; do
     for _ in $(seq "$((EVERY_MIN * 6))"); do

@@ -158,7 +158,14 @@ def test_recipe_options_reach_the_synthesis_and_bad_ones_are_refused():
     assert opt.iterations == 200 and opt.annealing_period == 3 and opt.step_period == 5
     assert energy.weights.dir == 200.0 and energy.weights.arm == 100.0
     assert energy.weights.pen == 300.0 and energy.ff_form == "spread"
-    assert GenerateConfig().energy() is None and GenerateConfig().optimizer().annealing_period == 30
+    # the defaults (docs/synthesis.md, "Settings by measurement"): 200 compressed steps, spread
+    default = GenerateConfig()
+    assert default.energy() is None and default.optimizer().annealing_period == 3
+    assert default.iterations == 200 and default.ff_form == "spread"
+    assert GenerateConfig(schedule="table4").optimizer().annealing_period == 30
+    assert GenerateConfig(ff_form="hinge").energy().ff_form == "hinge"
+    with pytest.raises(ConfigError, match="push and pull"):
+        GenerateConfig(task="grasp", ff_form="hinge").energy()
     for bad in (
         GenerateConfig(schedule="fast"),
         GenerateConfig(ff_form="cone"),

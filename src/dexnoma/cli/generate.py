@@ -20,12 +20,14 @@ def register(subparsers: Any) -> None:
     p.add_argument("--directions", type=int, default=8, help="directions per object (8)")
     p.add_argument("--scales", default="1", help="comma-separated object scales (1)")
     p.add_argument("--poses", type=int, default=64, help="optimised poses per unit (64)")
-    p.add_argument("--iters", type=int, default=500, help="optimiser steps per unit (500)")
+    p.add_argument(
+        "--iters", type=int, default=200, help="optimiser steps per unit (200, by measurement)"
+    )
     p.add_argument(
         "--schedule",
         choices=("table4", "compressed"),
-        default="table4",
-        help="annealing: Table IV as written, or its decay compressed to --iters",
+        default="compressed",
+        help="annealing: Table IV's decay compressed to --iters (default), or as written",
     )
     p.add_argument(
         "--weights",
@@ -35,8 +37,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--ff",
         choices=("hinge", "spread"),
-        default="hinge",
-        help="E_ff: 2 cm hinge, or Get a Grip's unbounded spread",
+        default="spread",
+        help="E_ff: Get a Grip's unbounded spread (default), or a 2 cm hinge",
     )
     p.add_argument(
         "--task",

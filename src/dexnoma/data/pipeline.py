@@ -30,10 +30,11 @@ class GenerateConfig:
     task: str = "push"
     hand: str = "allegro"
     poses_per_unit: int = 64
-    iterations: int = 500
-    schedule: str = "table4"  # "table4" (as written) or "compressed" (to the budget)
+    # Defaults chosen by measurement (docs/synthesis.md, "Settings by measurement").
+    iterations: int = 200
+    schedule: str = "compressed"  # "table4" (as written) or "compressed" (to the budget)
     weights: dict = field(default_factory=dict)  # overrides of EnergyWeights fields
-    ff_form: str = "hinge"  # E_ff: "hinge" or "spread" (Get a Grip)
+    ff_form: str = "spread"  # E_ff: "spread" (Get a Grip) or "hinge" (2 cm)
     augment: bool = True
     bps_cloud_points: int = 4096
     split_fractions: tuple[float, float, float] = (0.8, 0.1, 0.1)
@@ -53,7 +54,7 @@ class GenerateConfig:
         """The synthesis energy of this recipe, or ``None`` for the task's default."""
         from dexnoma.synthesis.energy import EnergyConfig, EnergyWeights
 
-        if not self.weights and self.ff_form == "hinge":
+        if not self.weights and self.ff_form == EnergyConfig.ff_form:
             return None
         if self.task == "grasp":
             raise ConfigError("weights and ff_form apply to push and pull recipes")

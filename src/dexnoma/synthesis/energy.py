@@ -46,15 +46,15 @@ class EnergyConfig:
     ``standoff``: target signed distance of the selected contacts (m); a pre-contact pose
     hovers just off the surface so that it does not start in penetration.
     ``contact_min_separation``: δ of the contact-spread term E_ff (m).
-    ``ff_form``: ``"hinge"`` (E_ff = Σ max(0, δ − ‖x_i − x_j‖)) or ``"spread"`` (Get a
-    Grip's −Σ ‖x_i − x_j‖).
+    ``ff_form``: ``"spread"`` (Get a Grip's −Σ ‖x_i − x_j‖, the paper's source; default by
+    measurement, ``docs/synthesis.md``) or ``"hinge"`` (E_ff = Σ max(0, δ − ‖x_i − x_j‖)).
     ``num_hand_points`` / ``num_object_points``: surface samples for the penetration terms.
     """
 
     weights: EnergyWeights = EnergyWeights()
     standoff: float = 0.002
     contact_min_separation: float = 0.02
-    ff_form: str = "hinge"
+    ff_form: str = "spread"
     num_hand_points: int = 512
     num_object_points: int = 256
     use_direction: bool = True
