@@ -178,6 +178,9 @@ def test_unpack_gives_a_training_dataset(reference, tmp_path):
     assert unpack(partial, tmp_path / "x", partial=True)["num_units"] == 2
     # a partial unpack keeps every object in its final split (drawn over the recipe's)
     assert open_store(tmp_path / "x").attrs["splits"] == open_store(ref).attrs["splits"]
+    # ... and the manifest lists those splits before the campaign ends
+    listed = json.loads((partial / "manifest.json").read_text())["splits"]
+    assert listed == open_store(ref).attrs["splits"]
     packs = tmp_path / "packs"
     pack_units(ref, packs)
     out = tmp_path / "unpacked"

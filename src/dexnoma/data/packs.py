@@ -18,7 +18,8 @@ units (or about 15 MB) in the runner's unit order:
   metrics, energy terms); read back they are NaN (float), False (bool) or −1 (int).
 
 ``PACKS/manifest.json`` holds the format version, the recipe (the dataset's
-``config.json`` less ``dexnoma_version``), the recipe's number of units, and per pack its
+``config.json`` less ``dexnoma_version``), the recipe's number of units, its objects and
+their final train/val/test splits (``objects_planned``, ``splits``), and per pack its
 file name, SHA-256, size, counts and unit ids, plus totals. It is rewritten (atomically)
 after each pack, so a pack file not in it is an interrupted write and is overwritten.
 """
@@ -36,6 +37,7 @@ import numpy as np
 from dexnoma.atomic import atomic_path, atomic_write_text
 from dexnoma.data.pipeline import GENERATOR_VERSION, GenerateConfig
 from dexnoma.data.shards import Shard, read_shard, shard_path
+from dexnoma.data.store import assign_splits
 from dexnoma.data.units import UnitSpec, list_objects, list_units
 from dexnoma.errors import ConfigError
 
@@ -139,6 +141,10 @@ def pack_units(
     units = _recipe_units(folder, recipe)
     manifest["units_planned"] = len(units)
     manifest["objects_planned"] = sorted({u.object_id for u in units})  # fixes the splits
+    # the final splits, listed (every object keeps its split while the campaign grows)
+    manifest["splits"] = assign_splits(
+        manifest["objects_planned"], tuple(recipe["split_fractions"]), recipe["seed"]
+    )
     done = {u for p in manifest["packs"] for u in p["unit_ids"]}
     written: list[Path] = []
     batch: list[tuple[int, UnitSpec, Shard]] = []
