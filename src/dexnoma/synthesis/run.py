@@ -141,11 +141,12 @@ def object_geometry(
 
     sdf = ObjectSDF.from_mesh(mesh, resolution=resolution).to(device=device, dtype=dtype)
     points, _ = sample_surface(mesh, num_points, seed=seed)
+    # trimesh caches the centre read-only; torch.tensor copies it
     center = mesh.center_mass if mesh.is_watertight else mesh.bounding_box.centroid
     return ObjectGeometry(
         sdf=sdf.query,
         surface_points=torch.as_tensor(points, dtype=dtype, device=device),
-        center=torch.as_tensor(np.asarray(center), dtype=dtype, device=device),
+        center=torch.tensor(np.array(center), dtype=dtype, device=device),
         inside_box=torch.as_tensor(sdf.negative_box, dtype=dtype, device=device),
     )
 
