@@ -50,9 +50,11 @@ def store(tmp_path_factory):
 
 def test_registry_has_the_methods_and_ranking_rows():
     assert set(METHODS) == {
-        "dexnoma", "dexnoma-eq3", "dexnoma-robust", "noranking", "fixed", "nn", "grasp"
+        "dexnoma", "dexnoma-eq3", "dexnoma-robust", "noranking", "fixed", "nn", "grasp",
+        "grasp-model",
     }  # fmt: skip
     assert get_method("nn").rank_mode == "random" and get_method("grasp").rank_mode == "first"
+    assert get_method("grasp-model").rank_mode == "first"
     assert get_method("dexnoma-eq3").score == "eq3" and get_method("dexnoma").score is None
     assert get_method("dexnoma-robust").worlds and not get_method("dexnoma").worlds
     same = {get_method(m).candidates for m in ("dexnoma", "dexnoma-eq3", "dexnoma-robust")}
@@ -125,3 +127,27 @@ def test_grasp_set_is_sorted_by_energy_and_made_once(menagerie_root):
     assert poses.shape == (4, 25) and np.all(np.diff(energy) >= 0)
     again, _ = grasp_set(ctx, config)
     assert again is poses  # cached: the same set for every direction
+
+
+def test_grasp_quality_order_puts_a_pinch_first_and_a_penetrating_copy_last(allegro, sphere_sdf):
+    from eval_fixtures import pinch
+
+    from dexnoma.baselines.grasp import grasp_quality_order
+
+    good = pinch(allegro)[0].numpy()
+    away = good.copy()
+    away[0] -= 0.05  # 5 cm off the sphere: no contact, Q1 = 0
+    inside = good.copy()
+    inside[0] += 0.03  # the hand pushed 3 cm into the sphere
+    poses = np.stack([inside, away, good])
+    order = grasp_quality_order(allegro, poses, sphere_sdf)
+    assert order.tolist() == [2, 1, 0]
+
+
+def test_learned_grasp_samples_a_grasp_model_and_a_missing_one_is_an_error(tmp_path):
+    from dexnoma.generative.errors import CheckpointError
+
+    mesh = trimesh.creation.box((0.06, 0.06, 0.06))
+    ctx = MethodContext(mesh, grasp_model_path=str(tmp_path / "none"))
+    with pytest.raises(CheckpointError, match="no model there"):
+        get_method("grasp-model").candidates(ctx, U_OBJ, 4, 0)

@@ -64,7 +64,9 @@ def test_preset_sizes():
     with torch.device("meta"):
         paper = PoseUNet(PRESETS["paper"].model)
         small = PoseUNet(PRESETS["small"].model)
+        compact = PoseUNet(PRESETS["compact"].model)
     n_paper, n_small = count_parameters(paper), count_parameters(small)
+    assert count_parameters(compact) * 4 <= 10e6  # the shipped grasp model: under 10 MB
     assert PRESETS["paper"].model.down_dims == (256, 512, 1024)
     assert PRESETS["paper"].model.step_embed_dim == 256
     assert 70e6 < n_paper < 80e6  # 76.3 M, docs/generative.md

@@ -1,17 +1,26 @@
 """The pre-trained grasp pose baseline (paper §IV): grasps, not conditioned on the push.
 
-    poses = grasp_candidates(ctx, u_obj, n, seed)      # (B, 25) object frame, best first
+    poses = grasp_candidates(ctx, u_obj, n, seed)          # synthesised, lowest energy first
+    poses = learned_grasp_candidates(ctx, u_obj, n, seed)  # (n, 25) object frame, best first
 
-The paper queries a grasp model trained for grasping. Here the grasp is the output of the
-grasp task of the synthesis stage (``SynthesisConfig(task="grasp")``: DexGraspNet's
-weights, no E_dir and no E_arm, one contact per fingertip, a clearance that opens the
-penetrating finger), kept cheap: a batch of ``GraspBaselineConfig.batch`` poses optimised
-for ``iterations`` steps on a coarse SDF, sorted by energy (lowest first). At 1000
-iterations a quarter of such grasps hold in DexGraspBench's test (``docs/sim.md``, "Grasp
-yield"); the learned grasp model the paper uses is not built yet.
-The set is made once per object and reused for every direction (a grasp does not depend
-on the push; ``u_obj``, ``n`` and ``seed`` are ignored); the job executes the first
-feasible one in that order (rank mode ``"first"``: the best grasp the arm can reach).
+``grasp`` (the default baseline): the output of the grasp task of the synthesis stage
+(``SynthesisConfig(task="grasp")``: DexGraspNet's weights, no E_dir and no E_arm, one
+contact per fingertip, a clearance that opens the penetrating finger), kept cheap: a batch
+of ``GraspBaselineConfig.batch`` poses optimised for ``iterations`` steps on a coarse SDF,
+sorted by energy (lowest first), unfiltered. The set is made once per object and reused
+for every direction (``u_obj``, ``n`` and ``seed`` are ignored); the job executes the first
+feasible one (rank mode ``"first"``).
+
+``grasp-model`` (the paper's kind of baseline): ``n`` samples (200, the budget of every
+sampled method) of a **grasp model**, the same diffusion code trained on validated grasps
+(``dexnoma generate --task grasp --protocol dexgraspbench``, then ``dexnoma train``;
+``docs/generative.md`` "A grasp model"), conditioned on the object's BPS only (no
+direction). The paper picks "the best actions from its output" without saying by what;
+here the order is **analytic grasp quality, no roll-out**: samples whose hand–object
+penetration (SDF, the eval's metric) is at most 2 mm first, then by Q1 (link contacts,
+8-edge pyramids, μ = 0.3 as DexGraspBench), then by penetration; the job executes the
+first feasible one. No grasp model is shipped yet: the first one, trained on 853 grasps,
+does not generalise (``docs/generative.md``).
 """
 
 from __future__ import annotations
@@ -69,5 +78,42 @@ def grasp_set(ctx, config: GraspBaselineConfig = GraspBaselineConfig()):
 
 
 def grasp_candidates(ctx, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
-    """The grasp set ``(B, 25)``, best (lowest energy) first (module doc)."""
+    """The synthesised grasp set ``(B, 25)``, best (lowest energy) first (module doc)."""
     return grasp_set(ctx)[0]
+
+
+@dataclass(frozen=True)
+class GraspQualityConfig:
+    """The analytic order of the learned grasp baseline (module doc)."""
+
+    max_penetration: float = 0.002  # m; deeper samples go last
+    mu: float = 0.3  # friction of Q1 (DexGraspBench's)
+    sdf_resolution: int = 64
+
+
+def grasp_quality_order(hand, poses: np.ndarray, sdf, config=GraspQualityConfig()) -> np.ndarray:
+    """Indices ``(B,)`` of ``poses (B, 25)`` (object frame), best first: penetration at most
+    ``max_penetration`` first, then Q1 descending, then penetration ascending."""
+    from dexnoma.eval.penetration import penetration_depth
+    from dexnoma.eval.wrench import Q1Config, hand_q1
+
+    depth = penetration_depth(hand, poses, sdf).max_depth
+    q1 = hand_q1(hand, poses, sdf, Q1Config(mu=config.mu))
+    return np.lexsort((depth, -q1, depth > config.max_penetration))
+
+
+def learned_grasp_candidates(ctx, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """``n`` samples ``(n, 25)`` of the grasp model (object frame), best first (module doc);
+    ``u_obj`` is ignored: a grasp does not depend on the push."""
+    from dexnoma.generative.sampling import sample_for_cloud
+    from dexnoma.objects.sdf import ObjectSDF
+
+    # the grasp dataset has one direction (0), so its canonical frame is the object frame
+    poses, _, _ = sample_for_cloud(
+        ctx.grasp_model(), ctx.cloud(), (1.0, 0.0), n=n, steps=ctx.steps, seed=seed
+    )
+    config = GraspQualityConfig()
+    if "grasp_sdf" not in ctx.cache:
+        ctx.cache["grasp_sdf"] = ObjectSDF.from_mesh(ctx.mesh, resolution=config.sdf_resolution)
+    poses = np.asarray(poses, dtype=np.float64)
+    return poses[grasp_quality_order(ctx.hand(), poses, ctx.cache["grasp_sdf"], config)]

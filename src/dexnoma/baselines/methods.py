@@ -13,8 +13,10 @@
 - ``fixed``: the flat "spatula" pose behind the object (one candidate);
 - ``nn``: the successful poses of the training unit with the closest BPS, a random
   feasible one (``baselines/nearest.py``; needs a dataset: ``nearest.attach_dataset``);
-- ``grasp``: grasps of the synthesis grasp task sorted by energy, the first feasible one
-  (``baselines/grasp.py``; not conditioned on the push direction).
+- ``grasp``: grasps of the synthesis grasp task sorted by energy, the first feasible one;
+  ``grasp-model``: ``n`` samples of a grasp model (``--grasp-model``), ordered by analytic
+  grasp quality (no roll-out), the first feasible one (``baselines/grasp.py``; neither is
+  conditioned on the push direction).
 """
 
 from __future__ import annotations
@@ -33,8 +35,10 @@ class MethodContext:
     """What the pose sources need to know about the object (object frame).
 
     ``data_path``: the dataset the ``nn`` baseline retrieves from. ``cache``: resources
-    loaded on first use (``cloud``, ``hand``, ``model``, the ``nn`` index, the grasp set);
-    pre-fill it to share a loaded model or hand between the contexts of many objects.
+    loaded on first use (``cloud``, ``hand``, ``model``, ``grasp_model``, the ``nn``
+    index, the grasp set); pre-fill it to share a loaded model or hand between the
+    contexts of many objects. ``grasp_model_path``: the model of ``grasp-model`` (default:
+    ``resources/model_grasp``, which is not shipped yet).
     """
 
     mesh: trimesh.Trimesh
@@ -43,6 +47,7 @@ class MethodContext:
     hand_name: str = "allegro"
     cloud_points: int = 4096
     data_path: str | None = None
+    grasp_model_path: str | None = None
     cache: dict = field(default_factory=dict, repr=False)
 
     def cloud(self) -> np.ndarray:
@@ -65,6 +70,14 @@ class MethodContext:
 
             self.cache["model"] = load_model(self.model_path)
         return self.cache["model"]
+
+    def grasp_model(self):
+        if "grasp_model" not in self.cache:
+            from dexnoma.generative.checkpoint import load_model, shipped_grasp_model_path
+
+            path = self.grasp_model_path or shipped_grasp_model_path()
+            self.cache["grasp_model"] = load_model(path)
+        return self.cache["grasp_model"]
 
 
 CandidatesFn = Callable[[MethodContext, np.ndarray, int, int], np.ndarray]
@@ -113,6 +126,13 @@ def grasp_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -
     return grasps(ctx, u_obj, n, seed)
 
 
+def grasp_model_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int):
+    """``n`` grasp-model samples ``(n, 25)``, best analytic grasp quality first."""
+    from dexnoma.baselines.grasp import learned_grasp_candidates
+
+    return learned_grasp_candidates(ctx, u_obj, n, seed)
+
+
 METHODS: dict[str, Method] = {
     "dexnoma": Method("dexnoma", model_candidates, "eq3", "diffusion samples, Eq. 3 ranking"),
     "dexnoma-eq3": Method(
@@ -134,6 +154,12 @@ METHODS: dict[str, Method] = {
     ),
     "grasp": Method(
         "grasp", grasp_candidates, "first", "synthesised grasps by energy, the best feasible"
+    ),
+    "grasp-model": Method(
+        "grasp-model",
+        grasp_model_candidates,
+        "first",
+        "grasp-model samples by analytic grasp quality, the first feasible",
     ),
 }
 

@@ -26,7 +26,7 @@ def register(subparsers: Any) -> None:
         "--methods",
         default="dexnoma,nn,noranking,fixed,grasp",
         help="comma-separated: dexnoma, dexnoma-eq3, dexnoma-robust, nn, noranking, fixed, "
-        "grasp (default: dexnoma,nn,noranking,fixed,grasp)",
+        "grasp, grasp-model (default: dexnoma,nn,noranking,fixed,grasp)",
     )
     p.add_argument(
         "--reality",
@@ -51,6 +51,11 @@ def register(subparsers: Any) -> None:
         "--data",
         default=None,
         help="dataset (or exported index .npz) for nn (default: the index shipped with the model)",
+    )
+    p.add_argument(
+        "--grasp-model",
+        default=None,
+        help="run folder or model file of the grasp-model baseline (none is shipped yet)",
     )
     p.add_argument("--model", default=None, help="run folder or model file (default: shipped)")
     p.add_argument("--steps", type=int, default=10, help="DDIM steps (10)")
@@ -97,6 +102,7 @@ def run(args) -> int:
         model=args.model,
         steps=args.steps,
         data=args.data,
+        grasp_model=args.grasp_model,
         workers=args.workers,
         frames=not args.no_frames,
         metrics=not args.no_metrics,

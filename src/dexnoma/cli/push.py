@@ -37,7 +37,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--method",
         default="dexnoma",
-        help="dexnoma (default), noranking, fixed, nn (needs --data) or grasp",
+        help="dexnoma (default), noranking, fixed, nn, grasp or grasp-model",
     )
     p.add_argument("--n", type=int, default=200, help="candidate poses to sample (default 200)")
     p.add_argument("--model", default=None, help="run folder or model file (default: shipped)")

@@ -16,7 +16,11 @@ from dexnoma.cli import print_json
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("train", help="train the pose diffusion model (resumable)")
     p.add_argument("--data", required=True, help="training data: .npz (poses, bps) or dataset")
-    p.add_argument("--preset", default=None, help="small (CPU, default) or paper (Table V)")
+    p.add_argument(
+        "--preset",
+        default=None,
+        help="small (CPU, default), compact (a few thousand poses) or paper (Table V)",
+    )
     p.add_argument("--out", required=True, help="run folder (resumes if it holds a checkpoint)")
     p.add_argument("--epochs", type=int, default=None, help="default: the preset's")
     p.add_argument("--batch-size", type=int, default=None, help="default: the preset's")

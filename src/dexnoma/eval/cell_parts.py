@@ -67,6 +67,14 @@ def provenance(name: str, config, ctx) -> dict:
                 "units": found.units,
             },
         }
+    if name == "grasp-model":
+        from dexnoma.baselines.grasp import GraspQualityConfig
+
+        return {
+            "grasp_model": config.grasp_model or "shipped",
+            "steps": config.steps,
+            "order": asdict(GraspQualityConfig()),
+        }
     if name == "grasp":
         from dexnoma.baselines.grasp import GraspBaselineConfig
 

@@ -53,9 +53,10 @@ from dexnoma.eval.config import (
 
 @dataclass
 class SharedResources:
-    """What every object's MethodContext shares: the model, the hand, the nn index."""
+    """What every object's MethodContext shares: the models, the hand, the nn index."""
 
     model: object = None
+    grasp_model: object = None
     hand: object = None
     nn_index: object = None
     frames_ok: bool = True
@@ -65,6 +66,8 @@ class SharedResources:
             ctx.cache["hand"] = self.hand
         if self.model is not None:
             ctx.cache["model"] = self.model
+        if self.grasp_model is not None:
+            ctx.cache["grasp_model"] = self.grasp_model
         if self.nn_index is not None:
             from dexnoma.baselines.nearest import attach_dataset
 

@@ -38,8 +38,9 @@ class ProtocolConfig:
 
     ``nominal``: the object's placement ``(x, y, yaw_deg)`` the plans are made for; ``n``:
     candidates sampled per cell by the model methods (and the cap of ``nn``); ``data``: the
-    dataset ``nn`` retrieves from (default the shipped index); ``frames``: render the first
-    trial of every feasible cell; ``metrics``: survey metrics of the chosen pose;
+    dataset ``nn`` retrieves from (default the shipped index); ``grasp_model``: the model
+    of the ``grasp-model`` baseline (none is shipped); ``frames``: render the first trial
+    of every feasible cell; ``metrics``: survey metrics of the chosen pose;
     ``reality``: the gap between the planning and the executing world
     (``dexnoma.sim.reality``); ``rank``: the score of ``dexnoma`` and ``dexnoma-robust``
     (``eq3`` or ``eq3+fail``); ``rank_worlds``: K, the sampled worlds of ``dexnoma-robust``.
@@ -56,6 +57,7 @@ class ProtocolConfig:
     model: str | None = None
     steps: int = 10
     data: str | None = None
+    grasp_model: str | None = None
     workers: int | None = None
     frames: bool = True
     metrics: bool = True

@@ -149,6 +149,11 @@ def _preflight(config: ProtocolConfig, shared) -> tuple[list[str], dict[str, str
         from dexnoma.generative.checkpoint import load_model
 
         shared.model = load_model(config.model)  # a bad --model is an error (exit 2)
+    if "grasp-model" in config.methods:
+        from dexnoma.generative.checkpoint import load_model, shipped_grasp_model_path
+
+        # a missing or bad --grasp-model is an error (exit 2)
+        shared.grasp_model = load_model(config.grasp_model or shipped_grasp_model_path())
     for name in config.methods:
         if name == "nn":
             from dexnoma.baselines.nearest import load_index, read_index_file, shipped_index

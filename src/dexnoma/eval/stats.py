@@ -177,7 +177,7 @@ def default_pairs(methods: list[str]) -> list[tuple[str, str]]:
     for a in ("dexnoma-robust", "dexnoma-eq3"):
         if a in have and "dexnoma" in have:
             pairs.append((a, "dexnoma"))
-    for b in ("nn", "fixed", "grasp"):
+    for b in ("nn", "fixed", "grasp", "grasp-model"):
         if b in have and "dexnoma" in have:
             pairs.append(("dexnoma", b))
     return pairs

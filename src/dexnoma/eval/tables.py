@@ -325,9 +325,10 @@ def intro_lines(result) -> list[str]:
         "placement and executed on each noisy one.",
         _reality_line(c),
         f"Candidate budget: {c.n} per cell for every sampled method (dexnoma rows and "
-        f"noranking: {c.n} model samples; nn: {c.n} poses of the nearest training units); "
-        "fixed constructs 1 pose; grasp: the synthesised grasp set, unfiltered (not "
-        "validated as grasps; another change makes it the best of validated grasps).",
+        f"noranking: {c.n} model samples; nn: {c.n} poses of the nearest training units; "
+        f"grasp-model: {c.n} samples of the grasp model, ordered by analytic grasp "
+        "quality, no roll-out); fixed constructs 1 pose; grasp: the synthesised grasp set, "
+        "unfiltered (not validated as grasps).",
         f"Ranking score of dexnoma and dexnoma-robust: {c.rank} "
         f"({'α·L_goal + β·L_coll + γ·L_dir' if c.rank == 'eq3' else 'Eq. 3 + δ·L_fail'}); "
         f"dexnoma-eq3: the paper's Eq. 3; dexnoma-robust: terms averaged over "

@@ -47,6 +47,12 @@ def shipped_model_path() -> Path:
     return Path(str(resources.files("dexnoma") / "resources" / "model_small"))
 
 
+def shipped_grasp_model_path() -> Path:
+    """Where a packaged grasp model would live (``dexnoma/resources/model_grasp/``; none is
+    shipped yet, ``docs/generative.md`` "A grasp model")."""
+    return Path(str(resources.files("dexnoma") / "resources" / "model_grasp"))
+
+
 def _cpu(t: Tensor) -> Tensor:
     return t.detach().to("cpu").contiguous().clone()
 

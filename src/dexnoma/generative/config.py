@@ -130,6 +130,14 @@ PRESETS: dict[str, RunConfig] = {
         SchedulerConfig(),
         TrainConfig(epochs=30, batch_size=256, lr=3e-4, checkpoint_every=5, log_every=20),
     ),
+    # For a few thousand poses (the shipped grasp model): half of small's widths, more
+    # epochs so that the warm-up and the cosine decay span enough steps.
+    "compact": RunConfig(
+        "compact",
+        UnetConfig(down_dims=(64, 128, 256), step_embed_dim=64, cond_embed_dim=128),
+        SchedulerConfig(),
+        TrainConfig(epochs=150, batch_size=128, lr=3e-4, checkpoint_every=25, log_every=20),
+    ),
 }
 
 
