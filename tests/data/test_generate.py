@@ -202,6 +202,9 @@ def test_cli_grasp_dataset_and_bad_recipe_flags(menagerie_root, objects_dir, tmp
     units, poses = _tables(out)
     assert len(units["unit_id"]) == 1 and len(poses["pose"]) >= 3
     assert np.array_equal(poses["reason"] == "ok", poses["success"])  # grasp test's labels
+    # DexGraspBench's metrics travel with every grasp (penetration, contacts, Q1)
+    assert {"dgb_ho_pene", "dgb_contact_num", "dgb_q1"} <= set(poses)
+    assert len(poses["dgb_ho_pene"]) == len(poses["pose"])
     assert json.loads((out / "config.json").read_text())["validate"] == {
         "grasp_protocol": "dexgraspbench"
     }

@@ -175,6 +175,10 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
     for name in ("toppled", "hand_table_contact"):
         arrays[name] = labels[name]
     arrays["num_hand_object_contacts"] = labels["num_hand_object_contacts"].astype(np.int32)
+    if config.task == "grasp":  # DexGraspBench's metrics of every grasp (docs/sim.md)
+        for name in sorted(k for k in labels if k.startswith("dgb_")):
+            values = np.asarray(labels[name])
+            arrays[name] = values.astype(np.float32) if values.dtype.kind == "f" else values
     for name, values in syn.terms.items():
         arrays[f"energy_{name}"] = values[origin].astype(np.float32)
     summary = report.summary()
