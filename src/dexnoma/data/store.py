@@ -70,7 +70,10 @@ def consolidate(
     splits = assign_splits(ids, tuple(config["split_fractions"]), config["seed"])
     split_of = {o: s for s, ids in splits.items() for o in ids}
     good = [s for s in shards if s.error is None and "pose" in s.arrays]
-    pose_keys = sorted({k for s in good for k in s.arrays if k != "bps"})
+    # the columns every shard has (a column added by a later version of the pipeline, e.g.
+    # the grasp metrics, is left out of a store that mixes shards from before it)
+    common = set.intersection(*(set(s.arrays) for s in good)) if good else set()
+    pose_keys = sorted(common - {"bps"})
     tmp = folder / (STORE_NAME + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     root = zarr.open_group(str(tmp), mode="w")
