@@ -248,3 +248,11 @@ def test_bad_input_is_a_one_line_error(menagerie_root, tmp_path, capsys):
                str(tmp_path / "nodata"), "--out", str(tmp_path / "d")])  # fmt: skip
     err = capsys.readouterr().err
     assert rc == 2 and "not a dexnoma dataset" in err.strip().splitlines()[-1]
+    rc = main(["eval", "--objects", "procedural:1:100", "--methods", "grasp-model",
+               "--out", str(tmp_path / "e")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "needs --grasp-model RUN" in err and err.count("\n") == 1
+    missing = str(tmp_path / "nomodel")
+    rc = main(["eval", "--objects", "procedural:1:100", "--methods", "grasp-model",
+               "--grasp-model", missing, "--out", str(tmp_path / "f")])  # fmt: skip
+    assert rc == 2 and "no model there" in capsys.readouterr().err

@@ -152,8 +152,14 @@ def _preflight(config: ProtocolConfig, shared) -> tuple[list[str], dict[str, str
     if "grasp-model" in config.methods:
         from dexnoma.generative.checkpoint import load_model, shipped_grasp_model_path
 
-        # a missing or bad --grasp-model is an error (exit 2)
-        shared.grasp_model = load_model(config.grasp_model or shipped_grasp_model_path())
+        shipped = shipped_grasp_model_path()
+        if config.grasp_model is None and not (shipped / "model.safetensors").is_file():
+            raise ConfigError(
+                "method grasp-model needs --grasp-model RUN: no grasp model is shipped "
+                "(docs/generative.md, 'A grasp model')"
+            )
+        # a bad --grasp-model is an error (exit 2)
+        shared.grasp_model = load_model(config.grasp_model or shipped)
     for name in config.methods:
         if name == "nn":
             from dexnoma.baselines.nearest import load_index, read_index_file, shipped_index
