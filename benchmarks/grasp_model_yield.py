@@ -9,8 +9,8 @@ order of that baseline (``baselines/grasp.py``: penetration ≤ 2 mm first, then
 validated with the grasp test ``--protocol`` (MuJoCo, one thread). One JSON row per object:
 the pass rate of all samples, of the first ``--top`` in the order, whether the first passes
 (what the baseline would execute on a floating hand), the mean penetration and the mean Q1
-of the passing ones, failure reasons, and the time of sampling, ordering and validation. A
-last row pools the objects (pass rates with Wilson intervals over the grasps).
+of the passing ones, failure reasons, and the time of sampling with ordering and of
+validation. A last row pools the objects (pass rates with Wilson intervals over the grasps).
 """
 
 from __future__ import annotations
@@ -24,15 +24,13 @@ import numpy as np
 
 
 def main() -> None:
-    from dexnoma.baselines.grasp import GraspQualityConfig, grasp_quality_order
+    from dexnoma.baselines.grasp import learned_grasp_candidates
+    from dexnoma.baselines.methods import MethodContext
     from dexnoma.eval.stats import wilson
     from dexnoma.generative.checkpoint import load_model, shipped_grasp_model_path
-    from dexnoma.generative.sampling import sample_for_cloud
     from dexnoma.hand.model import load_hand
     from dexnoma.objects.decompose import convex_decomposition
     from dexnoma.objects.load import load_object
-    from dexnoma.objects.pointcloud import to_point_cloud
-    from dexnoma.objects.sdf import ObjectSDF
     from dexnoma.sim.validate import ObjectSim, ValidateConfig, validate
 
     ap = argparse.ArgumentParser()
@@ -51,12 +49,9 @@ def main() -> None:
         mesh, _ = load_object(path)
         parts = convex_decomposition(mesh).parts
         t0 = time.perf_counter()
-        cloud = to_point_cloud(mesh, 4096, seed=0)
-        poses, _, _ = sample_for_cloud(model, cloud, (1.0, 0.0), n=args.n, seed=args.seed)
-        t1 = time.perf_counter()
-        sdf = ObjectSDF.from_mesh(mesh, resolution=GraspQualityConfig().sdf_resolution)
-        poses = np.asarray(poses, dtype=np.float64)
-        poses = poses[grasp_quality_order(hand, poses, sdf)]
+        # exactly what the grasp-model baseline executes: its samples in its order
+        ctx = MethodContext(mesh, cache={"hand": hand, "grasp_model": model})
+        poses = learned_grasp_candidates(ctx, np.array([1.0, 0.0, 0.0]), args.n, args.seed)
         t2 = time.perf_counter()
         sim = ObjectSim.from_mesh(mesh, parts, ValidateConfig(grasp_protocol=args.protocol))
         report = validate(sim, poses.astype(np.float32), None, "grasp", workers=1)
@@ -77,8 +72,7 @@ def main() -> None:
                     "mean_pen_m": s["mean_penetration"],
                     "q1_pass": s["mean_q1_success"],
                     "reasons": s["failure_reasons"],
-                    "sample_s": round(t1 - t0, 2),
-                    "order_s": round(t2 - t1, 2),
+                    "sample_and_order_s": round(t2 - t0, 2),
                     "validate_s": round(time.perf_counter() - t2, 1),
                 }
             ),

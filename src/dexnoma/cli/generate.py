@@ -121,14 +121,11 @@ def _generate(args) -> int:
         summary = generate_packed(args.objects, args.out, config, args.packs, **kwargs)
     else:
         summary = generate(args.objects, args.out, config, **kwargs)
-    if args.json:
-        print_json(summary)
-    else:
-        sys.stdout.write(
-            f"{summary['num_poses']} successful poses from {summary['num_units']} "
-            f"units in {summary['out']} ({summary['seconds']:.0f} s)\n"
-        )
-    return 0
+    text = (
+        f"{summary['num_poses']} successful poses from {summary['num_units']} "
+        f"units in {summary['out']} ({summary['seconds']:.0f} s)"
+    )
+    return _emit(args, summary, text)
 
 
 def _weights(text: str) -> dict:
@@ -151,14 +148,9 @@ def _stats(args) -> int:
     from dexnoma.data.stats import dataset_stats
 
     summary = dataset_stats(args.dataset, args.out)
-    if args.json:
-        print_json(summary)
-    else:
-        sys.stdout.write(
-            f"{summary['num_poses']} poses over {summary['num_objects']} objects; "
-            f"plots in {args.out}\n"
-        )
-    return 0
+    n_poses, n_objects = summary["num_poses"], summary["num_objects"]
+    text = f"{n_poses} poses over {n_objects} objects; plots in {args.out}"
+    return _emit(args, summary, text)
 
 
 def _pack(args) -> int:

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from dexnoma.atomic import atomic_path, atomic_write_text
-from dexnoma.data.pipeline import GENERATOR_VERSION, GenerateConfig
+from dexnoma.data.pipeline import GenerateConfig
 from dexnoma.data.shards import Shard, read_shard, shard_path
 from dexnoma.data.store import assign_splits
 from dexnoma.data.units import UnitSpec, list_objects, list_units
@@ -47,12 +47,6 @@ UNITS_PER_PACK = 200
 PACK_BYTES = 15_000_000  # estimated (float16 bytes) size at which a pack is closed
 _POSE_KEYS = ("pose", "success", "augmented", "source_index", "reason", "energy", "bps")
 _FILL = {"f": np.nan, "b": False, "i": -1, "u": 0, "U": ""}
-
-
-def run_recipe(objects_spec: str, config: GenerateConfig) -> dict:
-    """The recipe of a run as the runner records it in ``config.json`` (JSON values)."""
-    recipe = {"objects": str(objects_spec), "generator_version": GENERATOR_VERSION}
-    return json.loads(json.dumps({**recipe, **config.to_dict()}))
 
 
 def dataset_recipe(dataset_dir: str | os.PathLike) -> dict:
@@ -343,7 +337,7 @@ def generate_packed(
     ``kwargs`` go to ``runner.generate``. The summary gains ``packs`` (new pack files and
     the manifest's totals).
     """
-    from dexnoma.data.runner import generate
+    from dexnoma.data.runner import generate, run_recipe
 
     skip = packed_shards(packs_dir, run_recipe(objects_spec, config))
     summary = generate(objects_spec, out, config, skip_units=skip, **kwargs)

@@ -28,17 +28,20 @@ from dexnoma.data.units import list_objects, list_units
 from dexnoma.errors import ConfigError
 
 
+def run_recipe(objects_spec: str, config: GenerateConfig) -> dict:
+    """The recipe of a run as ``config.json`` records it (JSON values, less
+    ``dexnoma_version``)."""
+    recipe = {"objects": str(objects_spec), "generator_version": GENERATOR_VERSION}
+    return json.loads(json.dumps({**recipe, **config.to_dict()}))
+
+
 def _check_config(folder: Path, objects_spec: str, config: GenerateConfig) -> dict:
-    recipe = {
-        "objects": str(objects_spec),
-        "generator_version": GENERATOR_VERSION,
-        **config.to_dict(),
-    }
+    recipe = run_recipe(objects_spec, config)
     path = folder / "config.json"
     if path.is_file():
         previous = json.loads(path.read_text())
         previous.pop("dexnoma_version", None)
-        if previous != json.loads(json.dumps(recipe)):
+        if previous != recipe:
             raise ConfigError(
                 f"{folder} was generated with another recipe (see its "
                 "config.json); use the same options to resume or a new --out"

@@ -79,10 +79,9 @@ class SynthesisConfig:
             raise ConfigError(f"grasp_contacts must be tips or any, got {self.grasp_contacts!r}")
         if self.dtype not in ("float32", "float64"):
             raise ConfigError(f"dtype must be float32 or float64, got {self.dtype!r}")
-        if self.resolved_energy().ff_form not in ("hinge", "spread"):
-            raise ConfigError(
-                f"ff_form must be hinge or spread, got {self.resolved_energy().ff_form!r}"
-            )
+        ff_form = self.resolved_energy().ff_form
+        if ff_form not in ("hinge", "spread"):
+            raise ConfigError(f"ff_form must be hinge or spread, got {ff_form!r}")
         push_direction(self.direction)
 
     def to_dict(self) -> dict:
