@@ -47,6 +47,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=32)
     ap.add_argument("--iters", type=int, default=500)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scale", type=float, default=1.0, help="object scale (load_object)")
+    ap.add_argument("--protocols", default="dexnoma,dexgraspbench", help="comma-separated")
     ap.add_argument("--set", action="append", default=[], help="synthesis setting k=v")
     ap.add_argument("--weights", choices=("dexgraspnet", "table3"), default=None)
     ap.add_argument("--standoff", type=float, default=None, help="E_dis target (m)")
@@ -72,13 +74,13 @@ def main() -> None:
         config = _replace(config, k, v)
     print(json.dumps({"config": vars(args)}))
     for path in args.objects:
-        mesh, _ = load_object(path)
+        mesh, _ = load_object(path, scale=args.scale)
         parts = convex_decomposition(mesh).parts
         t0 = time.perf_counter()
         result = synthesize(mesh, config, hand=hand, collision_parts=parts)
         t_syn = time.perf_counter() - t0
         saved = {"poses": result.poses, "energy": result.energy, "fc": result.terms["fc"]}
-        for protocol in ("dexnoma", "dexgraspbench"):
+        for protocol in args.protocols.split(","):
             sim = ObjectSim.from_mesh(mesh, parts, ValidateConfig(grasp_protocol=protocol))
             t1 = time.perf_counter()
             report = validate(sim, result.poses, None, "grasp", workers=1)
@@ -88,6 +90,7 @@ def main() -> None:
             best = np.argsort(result.energy)[: max(1, len(ok) // 2)]
             row = {
                 "object": Path(path).stem,
+                "scale": args.scale,
                 "extents_m": np.round(mesh.extents, 3).tolist(),
                 "protocol": protocol,
                 "n": s["num_poses"],

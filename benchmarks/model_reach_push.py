@@ -48,6 +48,13 @@ def test_scans(packs: Path, shared: Path, kinds: list[str]) -> list[Path]:
     return out
 
 
+def _count(reasons) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for r in reasons:
+        out[r] = out.get(r, 0) + 1
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+
 def main() -> None:
     from dexnoma.eval.stats import wilson
     from dexnoma.generative.checkpoint import load_model
@@ -97,6 +104,7 @@ def main() -> None:
                     "reach": int(reach.sum()),
                     "push": int(push.sum()),
                     "both": int((reach & push).sum()),
+                    "reach_failures": _count(p.reason for p in plans if not p.feasible),
                     "seconds": round(time.perf_counter() - t0, 1),
                 }
                 rows.append(row)
@@ -111,6 +119,9 @@ def main() -> None:
             lo, hi = wilson(hits, n)
             summary[name][key] = [round(hits / max(n, 1), 4), round(lo, 4), round(hi, 4)]
         summary[name]["cells_with_both"] = sum(r["both"] > 0 for r in mine)
+        summary[name]["reach_failures"] = _count(
+            k for r in mine for k, v in r["reach_failures"].items() for _ in range(v)
+        )
     first = names[0]
     rng = np.random.default_rng(0)
     for name in names[1:]:
