@@ -1,14 +1,17 @@
 """Before/after a retraining: arm reach and floating-hand push success of a model's samples.
 
     python benchmarks/model_reach_push.py --packs data/reference [--models shipped,RUN] \
-        [--n 200] [--directions 4] [--kinds contactdb,kit,dexnet] [--json OUT.json]
+        [--n 200] [--directions 4] [--kinds contactdb,kit,dexnet] [--clearance both] \
+        [--json OUT.json]
 
 The objects are the test split's scans of a packs folder (``manifest.json`` ``splits``:
 fixed before the campaign ends, so before and after use the same objects), found in
 ``--shared`` by their id (``contactdb_*``, ``kit_*``, ``dexnet_*``). For every object,
 direction (``--directions`` evenly spaced, as the dataset) and model (every model on the
 same cells, seed per cell, in one process): ``--n`` samples of the model for that
-direction, then
+direction, as sampled (``raw``) and/or after the clearance step that ``dexnoma sample``,
+``push`` and ``eval`` apply (``cleared``, ``generative/clearance.py``; the same samples,
+so the two are paired), then
 
 - reach: the fraction the Franka can execute (``PushJob.plan_all``: IK, collisions, the
   20 cm push, OMPL approach) with the object at the origin;
@@ -16,10 +19,10 @@ direction, then
   the dataset's test) in that direction;
 - both: reachable and successful.
 
-Prints one row per (object, model) and, per model, the pooled rates with Wilson intervals
-over samples, the number of cells with at least one reachable successful sample, and the
-paired per-cell difference of each later model to the first (mean and bootstrap interval
-over objects). Run it alone on a core (``OMP_NUM_THREADS=1``).
+Prints one row per (object, direction, model, variant) and, per model and variant, the
+pooled rates with Wilson intervals over samples, the number of cells with at least one
+reachable successful sample, and the paired per-cell difference of each later entry to the
+first (mean and bootstrap interval over objects). Run it alone on a core (``OMP_NUM_THREADS=1``).
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ def _count(reasons) -> dict[str, int]:
 def main() -> None:
     from dexnoma.eval.stats import wilson
     from dexnoma.generative.checkpoint import load_model
+    from dexnoma.generative.clearance import clear_samples, clearance_geometry
     from dexnoma.generative.sampling import sample_for_cloud
     from dexnoma.objects.decompose import convex_decomposition
     from dexnoma.objects.load import load_object
@@ -73,10 +77,12 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=200)
     ap.add_argument("--directions", type=int, default=4)
     ap.add_argument("--kinds", default="contactdb,kit,dexnet")
+    ap.add_argument("--clearance", choices=("raw", "cleared", "both"), default="both")
     ap.add_argument("--json", default=None, help="write every row and the summary here")
     args = ap.parse_args()
-    names = args.models.split(",")
-    models = {m: load_model(None if m == "shipped" else m) for m in names}
+    variants = ("raw", "cleared") if args.clearance == "both" else (args.clearance,)
+    names = [f"{m}:{v}" for m in args.models.split(",") for v in variants]
+    models = {m: load_model(None if m == "shipped" else m) for m in args.models.split(",")}
     objects = test_scans(Path(args.packs), Path(args.shared), args.kinds.split(","))
     print(json.dumps({"config": vars(args), "objects": [p.stem for p in objects]}), flush=True)
     rows = []
@@ -86,29 +92,34 @@ def main() -> None:
         cloud = to_point_cloud(mesh, 4096, seed=0)
         job = PushJob(mesh, parts, PushJobConfig(workers=1), ObjectPlacement())
         sim = ObjectSim.from_mesh(mesh, parts, ValidateConfig())
+        geometry = clearance_geometry(mesh, parts) if "cleared" in variants else None
         for d in range(args.directions):
             angle = 2 * math.pi * d / args.directions
             u = np.array([math.cos(angle), math.sin(angle), 0.0])
-            for name, model in models.items():
-                t0 = time.perf_counter()
-                poses, _, _ = sample_for_cloud(model, cloud, u[:2], n=args.n, seed=1000 * k + d)
-                plans = job.plan_all(np.asarray(poses, np.float64), u, ObjectPlacement())
-                reach = np.array([p.feasible for p in plans])
-                report = validate(sim, np.asarray(poses, np.float32), u, "push", workers=1)
-                push = np.array([r.success for r in report.results[: len(poses)]])
-                row = {
-                    "object": path.stem,
-                    "direction": d,
-                    "model": name,
-                    "n": len(poses),
-                    "reach": int(reach.sum()),
-                    "push": int(push.sum()),
-                    "both": int((reach & push).sum()),
-                    "reach_failures": _count(p.reason for p in plans if not p.feasible),
-                    "seconds": round(time.perf_counter() - t0, 1),
-                }
-                rows.append(row)
-                print(json.dumps(row), flush=True)
+            for model_name, model in models.items():
+                raw, _, _ = sample_for_cloud(model, cloud, u[:2], n=args.n, seed=1000 * k + d)
+                for variant in variants:
+                    t0 = time.perf_counter()
+                    poses = np.asarray(raw, np.float64)
+                    if variant == "cleared":
+                        poses, _ = clear_samples(poses, geometry)
+                    plans = job.plan_all(poses, u, ObjectPlacement())
+                    reach = np.array([p.feasible for p in plans])
+                    report = validate(sim, poses.astype(np.float32), u, "push", workers=1)
+                    push = np.array([r.success for r in report.results[: len(poses)]])
+                    row = {
+                        "object": path.stem,
+                        "direction": d,
+                        "model": f"{model_name}:{variant}",
+                        "n": len(poses),
+                        "reach": int(reach.sum()),
+                        "push": int(push.sum()),
+                        "both": int((reach & push).sum()),
+                        "reach_failures": _count(p.reason for p in plans if not p.feasible),
+                        "seconds": round(time.perf_counter() - t0, 1),
+                    }
+                    rows.append(row)
+                    print(json.dumps(row), flush=True)
     summary = {}
     for name in names:
         mine = [r for r in rows if r["model"] == name]

@@ -6,10 +6,11 @@
 
 For each seed and fraction: train the ``small`` preset on that fraction of the *training
 objects* (a seeded subset, all their successful poses), sample ``--samples`` poses per
-test unit (test-split object × direction; DDIM, ``--steps``), validate them in MuJoCo in
-the unit's direction-canonical frame, and count the test objects with at least one
-successful pose. Prints mean ± std over seeds per fraction and writes ``table1.json``.
-Runs are resumable (each training run resumes from its folder).
+test unit (test-split object × direction; DDIM, ``--steps``), clear them of table and
+object as ``dexnoma sample`` does (``generative/clearance.py``; ``--no-clearance``: as
+sampled), validate them in MuJoCo in the unit's direction-canonical frame, and count the
+test objects with at least one successful pose. Prints mean ± std over seeds per fraction
+and writes ``table1.json``. Runs are resumable (each training run resumes from its folder).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import torch
 from dexnoma.data.pipeline import canonical_object
 from dexnoma.data.store import open_store, read_table
 from dexnoma.generative.checkpoint import load_model
+from dexnoma.generative.clearance import clear_samples, clearance_geometry
 from dexnoma.generative.config import preset
 from dexnoma.generative.data import TensorPoseDataset
 from dexnoma.generative.sampling import sample
@@ -43,9 +45,11 @@ def training_subset(units, poses, objects: list[str]) -> TensorPoseDataset:
     )
 
 
-def unit_sim(path: str, scale: float, angle: float) -> ObjectSim:
+def unit_sim(path: str, scale: float, angle: float, clearance: bool):
+    """The unit's simulator and (with ``clearance``) its clearance geometry, canonical frame."""
     mesh, parts = canonical_object(path, scale, angle)
-    return ObjectSim.from_mesh(mesh, parts, ValidateConfig())
+    geometry = clearance_geometry(mesh, parts) if clearance else None
+    return ObjectSim.from_mesh(mesh, parts, ValidateConfig()), geometry
 
 
 def main() -> None:
@@ -58,6 +62,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--max-test-units", type=int, default=None)
+    ap.add_argument("--no-clearance", action="store_true", help="validate the raw samples")
     args = ap.parse_args()
     torch.set_num_threads(1)
     root = open_store(args.data)
@@ -68,7 +73,10 @@ def main() -> None:
         test_rows = test_rows[: args.max_test_units]
     sims = {
         int(r): unit_sim(
-            str(units["path"][r]), float(units["scale"][r]), float(units["direction_angle"][r])
+            str(units["path"][r]),
+            float(units["scale"][r]),
+            float(units["direction_angle"][r]),
+            not args.no_clearance,
         )
         for r in test_rows
     }
@@ -94,7 +102,11 @@ def main() -> None:
             samples = sample(model, bps, args.samples, steps=args.steps, seed=seed)
             solved: set[str] = set()
             for k, r in enumerate(test_rows):
-                report = validate(sims[int(r)], samples[k], (1.0, 0.0, 0.0), "push", workers=2)
+                sim, geometry = sims[int(r)]
+                poses = samples[k]
+                if geometry is not None:
+                    poses = clear_samples(poses, geometry)[0].astype(np.float32)
+                report = validate(sim, poses, (1.0, 0.0, 0.0), "push", workers=2)
                 if report.summary()["num_success"] > 0:
                     solved.add(str(units["object_id"][r]))
             results.setdefault(f"{frac:g}", []).append(len(solved))

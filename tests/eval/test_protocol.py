@@ -148,7 +148,8 @@ def test_infeasible_cell_is_a_dash(menagerie_root, tmp_path, monkeypatch):
 
 def test_nominal_reproduces_the_records_of_the_protocol_before_the_gap(menagerie_root, tmp_path):
     """``--reality nominal`` is the protocol as it was (records of commit b71779d on the
-    same case: 1 object, 1 direction, 2 trials, n 16, fixed + dexnoma + noranking)."""
+    same case: 1 object, 1 direction, 2 trials, n 16, fixed + dexnoma + noranking), with
+    the samples used as sampled, as they were then (``clearance=False``)."""
     from pathlib import Path
 
     from dexnoma.sim.reality import RealityGap
@@ -156,7 +157,7 @@ def test_nominal_reproduces_the_records_of_the_protocol_before_the_gap(menagerie
     want = json.loads((Path(__file__).parent / "data/nominal_records_b71779d.json").read_text())
     config = ProtocolConfig(
         methods=("fixed", "dexnoma", "noranking"), directions=1, trials=2, n=16, workers=1,
-        frames=False, metrics=False, reality=RealityGap("nominal"),
+        frames=False, metrics=False, reality=RealityGap("nominal"), clearance=False,
     )  # fmt: skip
     result = run_protocol("procedural:1:100", tmp_path, config)
     got = [

@@ -127,6 +127,19 @@ def test_sample_cli_writes_an_object_frame_pose_file(
     np.testing.assert_allclose(pf.poses[:, 0], -canon[:, 1], atol=1e-6)
     np.testing.assert_allclose(pf.poses[:, 1], canon[:, 0], atol=1e-6)
     np.testing.assert_array_equal(pf.poses[:, 9:], canon[:, 9:])
+    assert pf.config["clearance"] is True and pf.labels["clearance_shift"].shape == (12,)
+    assert np.all(pf.labels["clearance_shift"] >= 0)
+    # --no-clearance: the same samples as sampled; they differ only in translation
+    raw_out = tmp_path / "raw.npz"
+    args = ["sample", str(box_path), "--direction", "0,1", "--n", "12", "--model"]
+    args += [str(tiny_run), "--steps", "4", "--device", "cpu", "--out", str(raw_out)]
+    assert main([*args, "--no-clearance"]) == 0
+    raw = load_poses(raw_out)
+    assert raw.config["clearance"] is False
+    np.testing.assert_array_equal(raw.labels["clearance_shift"], 0.0)
+    np.testing.assert_allclose(raw.poses[:, 3:], pf.poses[:, 3:], atol=1e-6)
+    moved = np.linalg.norm(pf.poses[:, :3] - raw.poses[:, :3], axis=1)
+    np.testing.assert_allclose(moved, pf.labels["clearance_shift"], atol=1e-5)
 
 
 def test_sample_cli_accepts_a_point_cloud(menagerie_root, tiny_run, tmp_path, capsys):

@@ -9,6 +9,8 @@
   run's score (``--rank eq3|eq3+fail``); ``dexnoma-eq3``: the same samples ranked by the
   paper's Eq. 3 (δ = 0); ``dexnoma-robust``: the same samples ranked by the Eq. 3 terms
   averaged over K simulated worlds of the reality gap (``--rank-worlds``);
+  The model methods' samples pass through the synthesis pipeline's clearance step
+  (``generative/clearance.py``) unless ``MethodContext.clearance`` is off;
 - ``noranking``: the same samples, a random feasible one (the "w/o ranking" ablation);
 - ``fixed``: the flat "spatula" pose behind the object (one candidate);
 - ``nn``: the successful poses of the training unit with the closest BPS, a random
@@ -38,12 +40,17 @@ class MethodContext:
     loaded on first use (``cloud``, ``hand``, ``model``, ``grasp_model``, the ``nn``
     index, the grasp set); pre-fill it to share a loaded model or hand between the
     contexts of many objects. ``grasp_model_path``: the model of ``grasp-model`` (default:
-    ``resources/model_grasp``, which is not shipped yet).
+    ``resources/model_grasp``, which is not shipped yet). ``clearance``: move the push
+    model's samples out of table and object as the dataset's poses were
+    (``generative/clearance.py``), with the SDF of ``parts`` (default: the convex
+    decomposition of ``mesh``).
     """
 
     mesh: trimesh.Trimesh
     model_path: str | None = None
     steps: int = 10
+    clearance: bool = True
+    parts: list | None = None
     hand_name: str = "allegro"
     cloud_points: int = 4096
     data_path: str | None = None
@@ -63,6 +70,19 @@ class MethodContext:
 
             self.cache["hand"] = load_hand(self.hand_name)
         return self.cache["hand"]
+
+    def clearance_geometry(self):
+        """The clearance step's object geometry (built on first use)."""
+        if "clearance_geometry" not in self.cache:
+            from dexnoma.generative.clearance import clearance_geometry
+
+            parts = self.parts
+            if parts is None:
+                from dexnoma.objects.decompose import convex_decomposition
+
+                parts = list(convex_decomposition(self.mesh).parts)
+            self.cache["clearance_geometry"] = clearance_geometry(self.mesh, parts)
+        return self.cache["clearance_geometry"]
 
     def model(self):
         if "model" not in self.cache:
@@ -98,11 +118,17 @@ class Method:
 
 
 def model_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
-    """``n`` diffusion samples ``(n, 25)`` for the push direction ``u_obj`` (object frame)."""
+    """``n`` diffusion samples ``(n, 25)`` for the push direction ``u_obj`` (object frame),
+    cleared of table and object (``ctx.clearance``)."""
     from dexnoma.generative.sampling import sample_for_cloud
 
     poses, _, _ = sample_for_cloud(ctx.model(), ctx.cloud(), u_obj, n=n, steps=ctx.steps, seed=seed)
-    return np.asarray(poses, dtype=np.float64)
+    poses = np.asarray(poses, dtype=np.float64)
+    if ctx.clearance:
+        from dexnoma.generative.clearance import clear_samples
+
+        poses, _ = clear_samples(poses, ctx.clearance_geometry(), ctx.hand())
+    return poses
 
 
 def fixed_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:

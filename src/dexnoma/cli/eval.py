@@ -59,6 +59,11 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--model", default=None, help="run folder or model file (default: shipped)")
     p.add_argument("--steps", type=int, default=10, help="DDIM steps (10)")
+    p.add_argument(
+        "--no-clearance",
+        action="store_true",
+        help="use the model's samples as sampled, without the clearance step",
+    )
     p.add_argument("--noise-xy", type=float, default=0.01, help="placement noise ± m (0.01)")
     p.add_argument("--noise-yaw", type=float, default=5.0, help="yaw noise ± degrees (5)")
     p.add_argument(
@@ -101,6 +106,7 @@ def run(args) -> int:
         seed=args.seed,
         model=args.model,
         steps=args.steps,
+        clearance=not args.no_clearance,
         data=args.data,
         grasp_model=args.grasp_model,
         workers=args.workers,

@@ -44,6 +44,11 @@ def register(subparsers: Any) -> None:
     p.add_argument("--data", default=None, help="dataset for --method nn (its training poses)")
     p.add_argument("--steps", type=int, default=10, help="DDIM steps (default 10)")
     p.add_argument(
+        "--no-clearance",
+        action="store_true",
+        help="plan the model's samples as sampled, without the clearance step",
+    )
+    p.add_argument(
         "--position",
         default="0,0",
         help="object position X,Y on the table (m; workspace ±0.3, default 0,0)",
@@ -123,7 +128,14 @@ def run(args) -> int:
 
         seen = perceived_mesh(mesh, gap.perception, seed=args.seed)
         seen_parts = list(convex_decomposition(seen).parts)
-    ctx = MethodContext(seen, model_path=args.model, steps=args.steps, data_path=args.data)
+    ctx = MethodContext(
+        seen,
+        model_path=args.model,
+        steps=args.steps,
+        data_path=args.data,
+        clearance=not args.no_clearance,
+        parts=seen_parts,
+    )
     source = PoseSource(str(args.mesh), args.scale, "allegro", tuple(ctx.hand().joint_names))
     job = PushJob(seen, seen_parts, config, placement)
     doc = {
@@ -134,6 +146,7 @@ def run(args) -> int:
         "n": args.n,
         "model": args.model,
         "steps": args.steps,
+        "clearance": not args.no_clearance,
         "seed": args.seed,
         "placement": placement.to_dict(),
         "direction": u.tolist(),

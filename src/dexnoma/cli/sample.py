@@ -35,6 +35,12 @@ def register(subparsers: Any) -> None:
         default="auto",
         help="mesh resting pose: auto, stable, keep or a stable-pose index",
     )
+    p.add_argument(
+        "--no-clearance",
+        action="store_true",
+        help="keep the samples as sampled (default: a mesh's samples are moved out of the "
+        "table and the object like the dataset's poses; a point cloud's are kept)",
+    )
     p.add_argument("--device", default="auto", help="auto, cpu or cuda")
     p.add_argument("--out", required=True, help="output pose file (.npz)")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
@@ -48,7 +54,11 @@ def run(args) -> int:
     from dexnoma.errors import ConfigError
     from dexnoma.generative.checkpoint import load_model, resolve_model_path
     from dexnoma.generative.diffusion import SAMPLERS
-    from dexnoma.generative.sampling import sample_for_cloud
+    from dexnoma.generative.sampling import (
+        direction_angle,
+        poses_to_object_frame,
+        sample_for_cloud,
+    )
     from dexnoma.generative.train import resolve_device
     from dexnoma.hand.model import load_hand
     from dexnoma.objects.load import load_object
@@ -76,11 +86,22 @@ def run(args) -> int:
     poses, canonical, _ = sample_for_cloud(
         dm, cloud, u, n=args.n, steps=args.steps, scheduler=args.scheduler, seed=args.seed
     )
+    cleared = isinstance(geom, trimesh.Trimesh) and not args.no_clearance
+    shift = np.zeros(len(poses))
+    if cleared:
+        from dexnoma.generative.clearance import clear_samples, clearance_geometry
+        from dexnoma.objects.decompose import convex_decomposition
+
+        geometry = clearance_geometry(geom, list(convex_decomposition(geom).parts))
+        poses, shift = clear_samples(poses, geometry)
+        poses = poses.astype(np.float32)
+        canonical = poses_to_object_frame(poses, -direction_angle(u)).astype(np.float32)
     seconds = time.perf_counter() - t0
     config = {
         "model": str(model_path),
         "scheduler": args.scheduler,
         "steps": args.steps,
+        "clearance": cleared,
         "n": args.n,
         "seed": args.seed,
         "mesh_scale": args.scale,  # the key synthesize writes and validate reads
@@ -100,7 +121,7 @@ def run(args) -> int:
             joint_names=load_hand("allegro").joint_names,
             object=object_reference(args.geometry),
             config=config,
-            labels={"pose_canonical": canonical},
+            labels={"pose_canonical": canonical, "clearance_shift": shift.astype(np.float32)},
         ),
     )
     summary = {

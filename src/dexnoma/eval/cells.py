@@ -98,7 +98,13 @@ class ObjectRun:
             self.seen = perceived_mesh(self.mesh, config.reality.perception, seed)
             self.seen_parts = list(convex_decomposition(self.seen).parts)
             self.perception_rms = surface_deviation(self.seen, self.mesh)
-        self.ctx = MethodContext(self.seen, model_path=config.model, steps=config.steps)
+        self.ctx = MethodContext(
+            self.seen,
+            model_path=config.model,
+            steps=config.steps,
+            clearance=config.clearance,
+            parts=self.seen_parts,
+        )
         shared.prime(self.ctx)
         x, y, yaw_deg = config.nominal
         self.nominal = ObjectPlacement(float(x), float(y), math.radians(yaw_deg))

@@ -37,7 +37,9 @@ class ProtocolConfig:
     """Everything that decides a protocol run (saved as ``REPORT/config.json``).
 
     ``nominal``: the object's placement ``(x, y, yaw_deg)`` the plans are made for; ``n``:
-    candidates sampled per cell by the model methods (and the cap of ``nn``); ``data``: the
+    candidates sampled per cell by the model methods (and the cap of ``nn``); ``clearance``:
+    the push model's samples pass through the clearance step (``generative/clearance.py``);
+    ``data``: the
     dataset ``nn`` retrieves from (default the shipped index); ``grasp_model``: the model
     of the ``grasp-model`` baseline (none is shipped); ``frames``: render the first trial
     of every feasible cell; ``metrics``: survey metrics of the chosen pose;
@@ -56,6 +58,7 @@ class ProtocolConfig:
     seed: int = 0
     model: str | None = None
     steps: int = 10
+    clearance: bool = True
     data: str | None = None
     grasp_model: str | None = None
     workers: int | None = None

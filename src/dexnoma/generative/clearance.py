@@ -1,0 +1,53 @@
+"""Sampled poses through the synthesis pipeline's clearance step.
+
+Every pose of the dataset left the optimiser through ``synthesis.clearance``: translated
+(joints and orientation unchanged) out of the table and the object by the residual
+penetration plus 0.5 mm. The model learns that distribution only up to its own error, a
+few millimetres to a centimetre, and a hand that starts a centimetre inside the object or
+the table is neither plannable (``pre_contact_collision``) nor a valid push (the
+simulator's initial-penetration check). So the model's samples pass through the same
+step before they are used:
+
+    geometry = clearance_geometry(mesh, parts)             # once per object
+    poses, shift = clear_samples(poses_obj, geometry)       # (n, 25) → (n, 25), (n,) m
+
+The object geometry is the one the robot has (the perceived mesh under the reality gap),
+never the scoring world's. ``docs/generative.md`` ("Clearance of the samples") has the
+measured effect.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from dexnoma.hand.model import HandModel, load_hand
+from dexnoma.synthesis.clearance import ClearanceConfig, clear_penetration
+from dexnoma.synthesis.energy import ObjectGeometry
+
+
+def clearance_geometry(mesh, parts=None, resolution: int = 96) -> ObjectGeometry:
+    """The clearance step's view of an object (object frame, float64, CPU): the grid SDF
+    of the union of its convex ``parts`` (the simulator's collision shape; ``None``: the
+    mesh itself), as ``synthesize`` builds it."""
+    from dexnoma.synthesis.run import collision_mesh, object_geometry
+
+    return object_geometry(collision_mesh(mesh, parts), torch.float64, "cpu", resolution)
+
+
+def clear_samples(
+    poses_obj: np.ndarray,
+    geometry: ObjectGeometry,
+    hand: HandModel | None = None,
+    config: ClearanceConfig | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Object-frame poses ``(n, 25)`` → cleared poses ``(n, 25)`` (float64) and the
+    translation applied to each ``(n,)`` (m). Push poses: fingers are not opened
+    (``config.open_fingers`` None counts as off, as for synthesised pushes)."""
+    poses = np.asarray(poses_obj, dtype=np.float64)
+    if len(poses) == 0:
+        return poses.reshape(0, poses.shape[-1] if poses.ndim == 2 else 25), np.zeros(0)
+    hand = (hand or load_hand("allegro")).to(torch.float64, "cpu")
+    config = ClearanceConfig() if config is None else config
+    cleared, shift = clear_penetration(hand, torch.as_tensor(poses), geometry, config)
+    return cleared.numpy(), shift.numpy()
