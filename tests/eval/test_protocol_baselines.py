@@ -50,8 +50,8 @@ def store(tmp_path_factory):
 
 def test_registry_has_the_methods_and_ranking_rows():
     assert set(METHODS) == {
-        "dexnoma", "dexnoma-eq3", "dexnoma-robust", "noranking", "fixed", "nn", "grasp",
-        "grasp-model",
+        "dexnoma", "dexnoma-eq3", "dexnoma-robust", "dexnoma-raw", "noranking", "fixed", "nn",
+        "grasp", "grasp-model",
     }  # fmt: skip
     assert get_method("nn").rank_mode == "random" and get_method("grasp").rank_mode == "first"
     assert get_method("grasp-model").rank_mode == "first"
@@ -59,6 +59,7 @@ def test_registry_has_the_methods_and_ranking_rows():
     assert get_method("dexnoma-robust").worlds and not get_method("dexnoma").worlds
     same = {get_method(m).candidates for m in ("dexnoma", "dexnoma-eq3", "dexnoma-robust")}
     assert same == {get_method("noranking").candidates}  # shared samples: paired rows
+    assert get_method("dexnoma-raw").candidates not in same  # the samples before clearance
 
 
 def test_nn_retrieves_the_unit_with_the_query_bps(store):

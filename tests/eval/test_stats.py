@@ -78,3 +78,5 @@ def test_default_pairs():
     assert ("dexnoma", "noranking") in pairs and ("dexnoma-robust", "dexnoma") in pairs
     assert ("dexnoma", "fixed") in pairs and ("dexnoma", "nn") not in pairs
     assert np.all([a != b for a, b in pairs])
+    assert ("dexnoma", "dexnoma-raw") not in pairs
+    assert ("dexnoma", "dexnoma-raw") in default_pairs(["dexnoma", "dexnoma-raw"])

@@ -10,7 +10,8 @@
   paper's Eq. 3 (δ = 0); ``dexnoma-robust``: the same samples ranked by the Eq. 3 terms
   averaged over K simulated worlds of the reality gap (``--rank-worlds``);
   The model methods' samples pass through the synthesis pipeline's clearance step
-  (``generative/clearance.py``) unless ``MethodContext.clearance`` is off;
+  (``generative/clearance.py``) unless ``MethodContext.clearance`` is off; ``dexnoma-raw``:
+  the same samples as sampled, ranked like ``dexnoma`` (the clearance ablation);
 - ``noranking``: the same samples, a random feasible one (the "w/o ranking" ablation);
 - ``fixed``: the flat "spatula" pose behind the object (one candidate);
 - ``nn``: the successful poses of the training unit with the closest BPS, a random
@@ -117,13 +118,19 @@ class Method:
     worlds: bool = False
 
 
-def model_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
+def raw_model_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
     """``n`` diffusion samples ``(n, 25)`` for the push direction ``u_obj`` (object frame),
-    cleared of table and object (``ctx.clearance``)."""
+    as sampled."""
     from dexnoma.generative.sampling import sample_for_cloud
 
     poses, _, _ = sample_for_cloud(ctx.model(), ctx.cloud(), u_obj, n=n, steps=ctx.steps, seed=seed)
-    poses = np.asarray(poses, dtype=np.float64)
+    return np.asarray(poses, dtype=np.float64)
+
+
+def model_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """The same samples ``(n, 25)`` cleared of table and object (unless ``ctx.clearance``
+    is off)."""
+    poses = raw_model_candidates(ctx, u_obj, n, seed)
     if ctx.clearance:
         from dexnoma.generative.clearance import clear_samples
 
@@ -170,6 +177,12 @@ METHODS: dict[str, Method] = {
         "eq3",
         "diffusion samples, Eq. 3 averaged over K sampled worlds",
         worlds=True,
+    ),
+    "dexnoma-raw": Method(
+        "dexnoma-raw",
+        raw_model_candidates,
+        "eq3",
+        "diffusion samples as sampled (no clearance step), Eq. 3 ranking",
     ),
     "noranking": Method(
         "noranking", model_candidates, "random", "diffusion samples, a random feasible one"

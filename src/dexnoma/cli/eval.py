@@ -25,8 +25,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--methods",
         default="dexnoma,nn,noranking,fixed,grasp",
-        help="comma-separated: dexnoma, dexnoma-eq3, dexnoma-robust, nn, noranking, fixed, "
-        "grasp, grasp-model (default: dexnoma,nn,noranking,fixed,grasp)",
+        help="comma-separated: dexnoma, dexnoma-eq3, dexnoma-robust, dexnoma-raw, nn, "
+        "noranking, fixed, grasp, grasp-model (default: dexnoma,nn,noranking,fixed,grasp)",
     )
     p.add_argument(
         "--reality",

@@ -119,6 +119,8 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
         except ValueError:
             old = None
         new = json.loads(json.dumps(config.resume_key()))
+        if old is not None:
+            old.setdefault("clearance", False)  # reports from before the step used raw samples
         if old is not None and old != new:
             diff = ", ".join(
                 f"{k} {old.get(k)!r} → {v!r}" for k, v in new.items() if old.get(k) != v

@@ -167,7 +167,8 @@ def paired_difference(
 
 def default_pairs(methods: list[str]) -> list[tuple[str, str]]:
     """The comparisons a report shows: every ranked row against ``noranking`` (what the
-    ranking is worth), ``dexnoma-robust`` and ``dexnoma-eq3`` against ``dexnoma``, and
+    ranking is worth), ``dexnoma-robust``, ``dexnoma-eq3`` and ``dexnoma-raw`` against
+    ``dexnoma`` (``dexnoma`` first for the last: what the clearance step is worth), and
     ``dexnoma`` against each baseline."""
     have = set(methods)
     pairs = []
@@ -177,6 +178,8 @@ def default_pairs(methods: list[str]) -> list[tuple[str, str]]:
     for a in ("dexnoma-robust", "dexnoma-eq3"):
         if a in have and "dexnoma" in have:
             pairs.append((a, "dexnoma"))
+    if "dexnoma-raw" in have and "dexnoma" in have:
+        pairs.append(("dexnoma", "dexnoma-raw"))
     for b in ("nn", "fixed", "grasp", "grasp-model"):
         if b in have and "dexnoma" in have:
             pairs.append(("dexnoma", b))

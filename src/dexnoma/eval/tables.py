@@ -332,7 +332,14 @@ def intro_lines(result) -> list[str]:
         f"Ranking score of dexnoma and dexnoma-robust: {c.rank} "
         f"({'α·L_goal + β·L_coll + γ·L_dir' if c.rank == 'eq3' else 'Eq. 3 + δ·L_fail'}); "
         f"dexnoma-eq3: the paper's Eq. 3; dexnoma-robust: terms averaged over "
-        f"{c.rank_worlds} sampled worlds.",
+        f"{c.rank_worlds} sampled worlds; dexnoma-raw: dexnoma's samples without the "
+        "clearance step.",
+        "Samples of the model rows: "
+        + (
+            "moved out of table and object by the clearance step."
+            if c.clearance
+            else "as sampled (--no-clearance)."
+        ),
     ]
     for m, why in result.skipped_methods.items():
         lines.append(f"Method {m} skipped: it {why}.")
