@@ -60,3 +60,18 @@ def test_model_candidates_are_cleared_unless_switched_off(menagerie_root, tiny_r
     np.testing.assert_allclose(cleared[:, 3:], raw[:, 3:], atol=1e-6)
     expected, _ = clear_samples(raw, ctx.clearance_geometry())
     np.testing.assert_allclose(cleared, expected, atol=1e-9)
+
+
+def test_grasp_samples_open_their_penetrating_fingers_first(menagerie_root):
+    hand = load_hand("allegro").to(torch.float64, "cpu")
+    geometry = clearance_geometry(_box_on_table())
+    u = torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64)
+    poses = push_init(hand, geometry.surface_points, u, 6, torch.Generator().manual_seed(1))
+    poses = poses.numpy().copy()
+    poses[:, 0] += 0.05  # fingers and palm into the box
+    as_push, _ = clear_samples(poses, geometry, hand)
+    as_grasp, _ = clear_samples(poses, geometry, hand, task="grasp")
+    np.testing.assert_array_equal(as_push[:, 9:], poses[:, 9:])  # a push keeps its joints
+    assert np.abs(as_grasp[:, 9:] - poses[:, 9:]).max() > 0.01  # a grasp opens fingers
+    world = _hand_points(hand, as_grasp)
+    assert geometry.sdf(world).min() > -5e-4 and world[..., 2].min() > -1e-6

@@ -113,6 +113,10 @@ def learned_grasp_candidates(ctx, u_obj: np.ndarray, n: int, seed: int) -> np.nd
         ctx.grasp_model(), ctx.cloud(), (1.0, 0.0), n=n, steps=ctx.steps, seed=seed
     )
     config = GraspQualityConfig()
+    if ctx.clearance:  # as synthesised grasps: open penetrating fingers, then translate
+        from dexnoma.generative.clearance import clear_samples
+
+        poses, _ = clear_samples(poses, ctx.clearance_geometry(), ctx.hand(), task="grasp")
     if "grasp_sdf" not in ctx.cache:
         ctx.cache["grasp_sdf"] = ObjectSDF.from_mesh(ctx.mesh, resolution=config.sdf_resolution)
     poses = np.asarray(poses, dtype=np.float64)

@@ -10,6 +10,11 @@ step before they are used:
 
     geometry = clearance_geometry(mesh, parts)             # once per object
     poses, shift = clear_samples(poses_obj, geometry)       # (n, 25) → (n, 25), (n,) m
+    grasps, _ = clear_samples(grasp_samples, geometry, task="grasp")
+
+A grasp model's samples get the grasp variant, as synthesised grasps do: each finger inside
+the object first opens towards the open pose until it is clear, then the hand translates,
+with the grasps' 2 mm margin.
 
 The object geometry is the one the robot has (the perceived mesh under the reality gap),
 never the scoring world's. ``docs/generative.md`` ("Clearance of the samples") has the
@@ -17,6 +22,8 @@ measured effect.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -40,14 +47,20 @@ def clear_samples(
     geometry: ObjectGeometry,
     hand: HandModel | None = None,
     config: ClearanceConfig | None = None,
+    task: str = "push",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Object-frame poses ``(n, 25)`` → cleared poses ``(n, 25)`` (float64) and the
-    translation applied to each ``(n,)`` (m). Push poses: fingers are not opened
-    (``config.open_fingers`` None counts as off, as for synthesised pushes)."""
+    translation applied to each ``(n,)`` (m). ``task`` resolves ``config`` as
+    ``synthesize`` does: ``"push"``/``"pull"`` translate only, ``"grasp"`` opens the
+    penetrating fingers first and uses ``grasp_margin``."""
     poses = np.asarray(poses_obj, dtype=np.float64)
     if len(poses) == 0:
         return poses.reshape(0, poses.shape[-1] if poses.ndim == 2 else 25), np.zeros(0)
     hand = (hand or load_hand("allegro")).to(torch.float64, "cpu")
     config = ClearanceConfig() if config is None else config
+    if config.open_fingers is None:
+        config = replace(config, open_fingers=task == "grasp")
+    if task == "grasp":
+        config = replace(config, margin=config.grasp_margin)
     cleared, shift = clear_penetration(hand, torch.as_tensor(poses), geometry, config)
     return cleared.numpy(), shift.numpy()
