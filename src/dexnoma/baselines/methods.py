@@ -8,10 +8,11 @@
 - ``dexnoma``: ``n`` samples of the diffusion model (DDIM), ranked by Eq. 3 with the
   run's score (``--rank eq3|eq3+fail``); ``dexnoma-eq3``: the same samples ranked by the
   paper's Eq. 3 (δ = 0); ``dexnoma-robust``: the same samples ranked by the Eq. 3 terms
-  averaged over K simulated worlds of the reality gap (``--rank-worlds``);
-  The model methods' samples pass through the synthesis pipeline's clearance step
-  (``generative/clearance.py``) unless ``MethodContext.clearance`` is off; ``dexnoma-raw``:
-  the same samples as sampled, ranked like ``dexnoma`` (the clearance ablation);
+  averaged over K simulated worlds of the reality gap (``--rank-worlds``). The model
+  methods' samples pass through the synthesis pipeline's clearance step
+  (``generative/clearance.py``) unless ``MethodContext.clearance`` is off;
+- ``dexnoma-raw``: the same draws as sampled, ranked like ``dexnoma`` (the clearance
+  ablation);
 - ``noranking``: the same samples, a random feasible one (the "w/o ranking" ablation);
 - ``fixed``: the flat "spatula" pose behind the object (one candidate);
 - ``nn``: the successful poses of the training unit with the closest BPS, a random
@@ -41,8 +42,8 @@ class MethodContext:
     loaded on first use (``cloud``, ``hand``, ``model``, ``grasp_model``, the ``nn``
     index, the grasp set); pre-fill it to share a loaded model or hand between the
     contexts of many objects. ``grasp_model_path``: the model of ``grasp-model`` (default:
-    ``resources/model_grasp``, which is not shipped yet). ``clearance``: move the push
-    model's samples out of table and object as the dataset's poses were
+    ``resources/model_grasp``, which is not shipped yet). ``clearance``: move the models'
+    samples (push and grasp) out of table and object as the datasets' poses were
     (``generative/clearance.py``), with the SDF of ``parts`` (default: the convex
     decomposition of ``mesh``).
     """

@@ -38,12 +38,11 @@ class ProtocolConfig:
 
     ``nominal``: the object's placement ``(x, y, yaw_deg)`` the plans are made for; ``n``:
     candidates sampled per cell by the model methods (and the cap of ``nn``); ``clearance``:
-    the push model's samples pass through the clearance step (``generative/clearance.py``);
-    ``data``: the
-    dataset ``nn`` retrieves from (default the shipped index); ``grasp_model``: the model
-    of the ``grasp-model`` baseline (none is shipped); ``frames``: render the first trial
-    of every feasible cell; ``metrics``: survey metrics of the chosen pose;
-    ``reality``: the gap between the planning and the executing world
+    the models' samples pass through the clearance step (``generative/clearance.py``);
+    ``data``: the dataset ``nn`` retrieves from (default the shipped index);
+    ``grasp_model``: the model of the ``grasp-model`` baseline (none is shipped);
+    ``frames``: render the first trial of every feasible cell; ``metrics``: survey metrics
+    of the chosen pose; ``reality``: the gap between the planning and the executing world
     (``dexnoma.sim.reality``); ``rank``: the score of ``dexnoma`` and ``dexnoma-robust``
     (``eq3`` or ``eq3+fail``); ``rank_worlds``: K, the sampled worlds of ``dexnoma-robust``.
     """
