@@ -9,6 +9,7 @@ import trimesh
 
 from dexnoma.cli import main
 from dexnoma.generative.checkpoint import CHECKPOINT_FILE, MODEL_FILE
+from dexnoma.hand import load_hand
 from dexnoma.posefile import load_poses
 
 FAST = ["--epochs", "2", "--batch-size", "32", "--device", "cpu", "--no-tensorboard"]
@@ -129,7 +130,8 @@ def test_sample_cli_writes_an_object_frame_pose_file(
     np.testing.assert_array_equal(pf.poses[:, 9:], canon[:, 9:])
     assert pf.config["clearance"] is True and pf.labels["clearance_shift"].shape == (12,)
     assert np.all(pf.labels["clearance_shift"] >= 0)
-    # --no-clearance: the same samples as sampled; they differ only in translation
+    # --no-clearance: the same samples as sampled; they differ in translation and in the
+    # joints clipped to the limits
     raw_out = tmp_path / "raw.npz"
     args = ["sample", str(box_path), "--direction", "0,1", "--n", "12", "--model"]
     args += [str(tiny_run), "--steps", "4", "--device", "cpu", "--out", str(raw_out)]
@@ -137,7 +139,10 @@ def test_sample_cli_writes_an_object_frame_pose_file(
     raw = load_poses(raw_out)
     assert raw.config["clearance"] is False
     np.testing.assert_array_equal(raw.labels["clearance_shift"], 0.0)
-    np.testing.assert_allclose(raw.poses[:, 3:], pf.poses[:, 3:], atol=1e-6)
+    np.testing.assert_allclose(raw.poses[:, 3:9], pf.poses[:, 3:9], atol=1e-6)
+    hand = load_hand("allegro")
+    lo, hi = hand.joint_lower.numpy(), hand.joint_upper.numpy()
+    np.testing.assert_allclose(pf.poses[:, 9:], np.clip(raw.poses[:, 9:], lo, hi), atol=1e-6)
     moved = np.linalg.norm(pf.poses[:, :3] - raw.poses[:, :3], axis=1)
     np.testing.assert_allclose(moved, pf.labels["clearance_shift"], atol=1e-5)
 

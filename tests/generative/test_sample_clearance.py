@@ -4,7 +4,7 @@ import numpy as np
 import torch
 import trimesh
 
-from dexnoma.generative.clearance import clear_samples, clearance_geometry
+from dexnoma.generative.clearance import clear_samples, clearance_geometry, within_joint_limits
 from dexnoma.hand import load_hand
 from dexnoma.synthesis.init import push_init
 
@@ -42,6 +42,22 @@ def test_clear_samples_moves_penetrating_poses_out_and_keeps_clear_ones(menageri
     assert geometry.sdf(world).min() > -5e-4  # out of the box (grid SDF, 96³)
 
 
+def test_joints_beyond_the_limits_are_clipped_first(menagerie_root):
+    hand = load_hand("allegro").to(torch.float64, "cpu")
+    geometry = clearance_geometry(_box_on_table())
+    poses = hand.identity_pose(2).numpy()
+    poses[:, 0] -= 0.4  # far from the box, above the table
+    poses[:, 2] += 0.2
+    lo, hi = hand.joint_lower.numpy(), hand.joint_upper.numpy()
+    poses[0, 9:] = lo - 0.3
+    poses[1, 9:] = hi + 0.3
+    cleared, shift = clear_samples(poses, geometry, hand)
+    np.testing.assert_allclose(cleared[0, 9:], lo)
+    np.testing.assert_allclose(cleared[1, 9:], hi)
+    np.testing.assert_array_equal(within_joint_limits(poses, hand), cleared)
+    np.testing.assert_array_equal(cleared[:, :9], poses[:, :9])
+
+
 def test_clear_samples_of_no_poses_is_empty(menagerie_root):
     cleared, shift = clear_samples(np.zeros((0, 25)), clearance_geometry(_box_on_table()))
     assert cleared.shape == (0, 25) and shift.shape == (0,)
@@ -57,7 +73,8 @@ def test_model_candidates_are_cleared_unless_switched_off(menagerie_root, tiny_r
     )
     ctx = MethodContext(_box_on_table(), str(tiny_run), 4)
     cleared = method.candidates(ctx, u, 6, 3)
-    np.testing.assert_allclose(cleared[:, 3:], raw[:, 3:], atol=1e-6)
+    np.testing.assert_allclose(cleared[:, 3:9], raw[:, 3:9], atol=1e-6)
+    np.testing.assert_allclose(cleared[:, 9:], within_joint_limits(raw, ctx.hand())[:, 9:])
     expected, _ = clear_samples(raw, ctx.clearance_geometry())
     np.testing.assert_allclose(cleared, expected, atol=1e-9)
 

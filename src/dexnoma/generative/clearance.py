@@ -6,7 +6,8 @@ penetration plus 0.5 mm. The model learns that distribution only up to its own e
 few millimetres to a centimetre, and a hand that starts a centimetre inside the object or
 the table is neither plannable (``pre_contact_collision``) nor a valid push (the
 simulator's initial-penetration check). So the model's samples pass through the same
-step before they are used:
+step before they are used, after their joints are clipped to the hand's limits (the
+shipped model's samples reach 0.3 rad beyond them, `docs/dataset.md`; a real hand cannot):
 
     geometry = clearance_geometry(mesh, parts)             # once per object
     poses, shift = clear_samples(poses_obj, geometry)       # (n, 25) → (n, 25), (n,) m
@@ -42,6 +43,15 @@ def clearance_geometry(mesh, parts=None, resolution: int = 96) -> ObjectGeometry
     return object_geometry(collision_mesh(mesh, parts), torch.float64, "cpu", resolution)
 
 
+def within_joint_limits(poses: np.ndarray, hand: HandModel) -> np.ndarray:
+    """Poses ``(n, 9 + J)`` with their joints clipped to ``hand``'s limits (a copy)."""
+    out = np.array(poses, dtype=np.float64, copy=True)
+    lo = hand.joint_lower.double().cpu().numpy()
+    hi = hand.joint_upper.double().cpu().numpy()
+    out[:, 9:] = np.clip(out[:, 9:], lo, hi)
+    return out
+
+
 def clear_samples(
     poses_obj: np.ndarray,
     geometry: ObjectGeometry,
@@ -50,13 +60,15 @@ def clear_samples(
     task: str = "push",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Object-frame poses ``(n, 25)`` → cleared poses ``(n, 25)`` (float64) and the
-    translation applied to each ``(n,)`` (m). ``task`` resolves ``config`` as
-    ``synthesize`` does: ``"push"``/``"pull"`` translate only, ``"grasp"`` opens the
-    penetrating fingers first and uses ``grasp_margin``."""
+    translation applied to each ``(n,)`` (m). Joints are first clipped to the hand's
+    limits; ``task`` then resolves ``config`` as ``synthesize`` does: ``"push"``/``"pull"``
+    translate only, ``"grasp"`` opens the penetrating fingers first and uses
+    ``grasp_margin``."""
     poses = np.asarray(poses_obj, dtype=np.float64)
     if len(poses) == 0:
         return poses.reshape(0, poses.shape[-1] if poses.ndim == 2 else 25), np.zeros(0)
     hand = (hand or load_hand("allegro")).to(torch.float64, "cpu")
+    poses = within_joint_limits(poses, hand)
     config = ClearanceConfig() if config is None else config
     if config.open_fingers is None:
         config = replace(config, open_fingers=task == "grasp")
