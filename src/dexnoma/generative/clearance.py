@@ -24,8 +24,6 @@ measured effect.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import torch
 
@@ -69,10 +67,6 @@ def clear_samples(
         return poses.reshape(0, poses.shape[-1] if poses.ndim == 2 else 25), np.zeros(0)
     hand = (hand or load_hand("allegro")).to(torch.float64, "cpu")
     poses = within_joint_limits(poses, hand)
-    config = ClearanceConfig() if config is None else config
-    if config.open_fingers is None:
-        config = replace(config, open_fingers=task == "grasp")
-    if task == "grasp":
-        config = replace(config, margin=config.grasp_margin)
+    config = (ClearanceConfig() if config is None else config).for_task(task)
     cleared, shift = clear_penetration(hand, torch.as_tensor(poses), geometry, config)
     return cleared.numpy(), shift.numpy()

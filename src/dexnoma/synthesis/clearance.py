@@ -18,7 +18,7 @@ then fails it with the penetration reason.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import Tensor
@@ -36,6 +36,16 @@ class ClearanceConfig:
     open_fingers: bool | None = None  # open penetrating fingers first; None: grasps only
     grasp_margin: float = 0.002  # m, the margin of grasps (the grid SDF errs ~1-2 mm)
     open_iterations: int = 10  # bisection steps on λ
+
+    def for_task(self, task: str) -> ClearanceConfig:
+        """This config resolved for ``task``: grasps open their penetrating fingers first
+        (unless ``open_fingers`` says otherwise) and use ``grasp_margin``."""
+        config = self
+        if config.open_fingers is None:
+            config = replace(config, open_fingers=task == "grasp")
+        if task == "grasp":
+            config = replace(config, margin=config.grasp_margin)
+        return config
 
 
 @torch.no_grad()

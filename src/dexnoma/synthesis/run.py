@@ -194,11 +194,7 @@ def synthesize(
     poses = torch.cat([r.pose for r in batches])
     shift = torch.zeros(len(poses), dtype=dtype, device=config.device)
     if config.clearance.enabled:
-        clearance = config.clearance
-        if clearance.open_fingers is None:  # the task's default: grasps open fingers first
-            clearance = dataclasses.replace(clearance, open_fingers=config.task == "grasp")
-        if config.task == "grasp":
-            clearance = dataclasses.replace(clearance, margin=clearance.grasp_margin)
+        clearance = config.clearance.for_task(config.task)
         poses, shift = clear_penetration(hand, poses, geometry, clearance)
     return SynthesisResult(
         poses=poses.cpu().numpy().astype(np.float32),
