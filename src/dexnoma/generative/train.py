@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 import os
 import signal
 import sys
@@ -27,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from torch import nn
 from torch.utils.data import Dataset
 
 from dexnoma import __version__
@@ -82,10 +84,22 @@ def epoch_order(n: int, seed: int, epoch: int) -> torch.Tensor:
 
 
 def init_model(config: RunConfig) -> PoseUNet:
-    """The network with weights initialised from ``config.train.seed`` (global RNG kept)."""
-    with torch.random.fork_rng(devices=[]):
-        torch.manual_seed(config.train.seed)
-        return PoseUNet(config.model)
+    """The network with weights drawn from a generator seeded by ``config.train.seed``
+    (PyTorch's default ``Linear`` init; the global RNG is neither read nor seeded)."""
+    with torch.device("meta"):
+        model = PoseUNet(config.model)
+    model = model.to_empty(device="cpu")
+    g = torch.Generator().manual_seed(int(config.train.seed))
+    for module in model.modules():
+        if isinstance(module, nn.Linear):
+            nn.init.kaiming_uniform_(module.weight, a=math.sqrt(5), generator=g)
+            if module.bias is not None:
+                bound = 1.0 / math.sqrt(module.in_features)
+                nn.init.uniform_(module.bias, -bound, bound, generator=g)
+        elif isinstance(module, nn.GroupNorm):
+            nn.init.ones_(module.weight)
+            nn.init.zeros_(module.bias)
+    return model
 
 
 @torch.inference_mode()
