@@ -28,6 +28,12 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="default 0")
     p.add_argument("--checkpoint-every", type=int, default=None, help="epochs between saves")
     p.add_argument("--device", default="auto", help="auto (cuda if available), cpu or cuda")
+    p.add_argument(
+        "--clip-joints",
+        action="store_true",
+        help="clip the training poses' joints to the hand's limits (the dataset's hand, "
+        "allegro for .npz)",
+    )
     p.add_argument("--no-tensorboard", action="store_true", help="skip the TensorBoard logs")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
     p.set_defaults(func=run)
@@ -68,6 +74,21 @@ def _resolve_config(args):
     return config, False
 
 
+def _clip_joints(data_path: str, train_ds, val_ds) -> dict[str, Any]:
+    import json
+
+    from dexnoma.generative.data import clip_training_joints
+    from dexnoma.hand.model import load_hand
+
+    config = Path(data_path) / "config.json"  # a dataset store names its hand
+    hand_name = "allegro"
+    if config.is_file():
+        hand_name = json.loads(config.read_text()).get("hand", hand_name)
+    hand = load_hand(hand_name)
+    changed = clip_training_joints([train_ds, val_ds], hand.joint_lower, hand.joint_upper)
+    return {"hand": hand_name, "poses_changed": changed}
+
+
 def run(args) -> int:
     from dexnoma.generative.checkpoint import CHECKPOINT_FILE, MODEL_FILE
     from dexnoma.generative.data import load_training_data
@@ -78,6 +99,8 @@ def run(args) -> int:
     train_ds, val_ds, info = load_training_data(
         args.data, config.train.val_fraction, config.train.seed
     )
+    if args.clip_joints:
+        info["clipped_joints"] = _clip_joints(args.data, train_ds, val_ds)
     if resuming:
         sys.stderr.write(f"train: resuming {args.out}\n")
     sys.stderr.write(

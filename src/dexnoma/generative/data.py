@@ -168,6 +168,30 @@ def load_training_data(
     return train, val, info | _sizes(train, val)
 
 
+def clip_training_joints(datasets: list[Dataset | None], lower: Tensor, upper: Tensor) -> int:
+    """Clip the joints ``pose[:, 9:]`` of in-memory datasets (their ``poses (N, 25)``
+    tensor) to ``[lower, upper] (J,)`` in place; returns how many poses changed.
+
+    Optimised poses may leave the hand's limits (E_joints is a soft penalty) and the
+    samples are clipped before they are used (``generative/clearance.py``), so a model
+    trained on clipped joints learns the distribution that is executed."""
+    changed = 0
+    for data in datasets:
+        if data is None:
+            continue
+        poses = getattr(data, "poses", None)
+        if not isinstance(poses, Tensor) or poses.ndim != 2 or poses.shape[1] != POSE_DIM:
+            raise TrainingDataError(
+                f"cannot clip the joints of a {type(data).__name__}: it has no (N, {POSE_DIM}) "
+                "poses tensor; clip them when writing the data instead"
+            )
+        lo, hi = lower.to(poses), upper.to(poses)
+        clipped = torch.maximum(torch.minimum(poses[:, 9:], hi), lo)
+        changed += int((clipped != poses[:, 9:]).any(dim=1).sum())
+        poses[:, 9:] = clipped
+    return changed
+
+
 def _sizes(train: Dataset, val: Dataset | None) -> dict[str, int]:
     return {"num_train": len(train), "num_val": 0 if val is None else len(val)}  # type: ignore[arg-type]
 
