@@ -218,3 +218,27 @@ def test_cli_grasp_dataset_and_bad_recipe_flags(menagerie_root, objects_dir, tmp
         assert main(base) == 2
         err = capsys.readouterr().err
         assert err.startswith("dexnoma: error: ") and err.count("\n") == 1, err
+
+
+def test_local_process_pool_gives_the_same_dataset(reference, tmp_path):
+    out, _ = reference
+    summary = generate(_objects_arg(out), tmp_path / "pool", CONFIG, workers=2, show_progress=False)
+    assert summary["workers"] == 2 and summary["num_units_run"] == 6
+    _assert_same_dataset(out, tmp_path / "pool")
+
+
+def test_leaving_the_local_pool_early_terminates_its_workers(reference):
+    import multiprocessing as mp
+
+    from dexnoma.data.backends import run_local
+    from dexnoma.data.units import list_objects, list_units
+
+    out, _ = reference
+    objects = list_objects(_objects_arg(out), out, seed=CONFIG.seed)
+    units = list_units(objects, CONFIG.directions, CONFIG.scales)
+    stream = run_local(units, CONFIG, workers=2)
+    unit, shard = next(stream)
+    assert unit in units and shard.meta.get("num_optimised", 0) >= 0
+    assert len(mp.active_children()) == 2  # the pool is busy with the other units
+    stream.close()  # what an interrupt does to the driver's loop
+    assert mp.active_children() == []

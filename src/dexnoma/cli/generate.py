@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import signal
 import sys
+import threading
 from typing import Any
 
 from dexnoma.cli import print_json
@@ -115,17 +118,43 @@ def _generate(args) -> int:
     if args.protocol != "dexnoma" and args.task != "grasp":
         raise ConfigError("--protocol applies to --task grasp; drop it for push and pull")
     kwargs = dict(backend=args.backend, workers=args.workers, ray_address=args.ray_address)
-    if args.packs:
-        from dexnoma.data.packs import generate_packed
+    try:
+        with _sigterm_interrupts():
+            if args.packs:
+                from dexnoma.data.packs import generate_packed
 
-        summary = generate_packed(args.objects, args.out, config, args.packs, **kwargs)
-    else:
-        summary = generate(args.objects, args.out, config, **kwargs)
+                summary = generate_packed(args.objects, args.out, config, args.packs, **kwargs)
+            else:
+                summary = generate(args.objects, args.out, config, **kwargs)
+    except KeyboardInterrupt:
+        sys.stderr.write(
+            "\ngenerate: interrupted; the finished units are on disk: run the same command "
+            "to resume\n"
+        )
+        return 130
     text = (
         f"{summary['num_poses']} successful poses from {summary['num_units']} "
         f"units in {summary['out']} ({summary['seconds']:.0f} s)"
     )
     return _emit(args, summary, text)
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM (``kill``, a scheduler's stop) raises ``KeyboardInterrupt`` like Ctrl-C, so
+    the worker pool is terminated on the way out instead of running on orphaned."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _weights(text: str) -> dict:

@@ -21,21 +21,25 @@ UnitFn = Callable[[UnitSpec, GenerateConfig], Shard]
 def run_local(
     units: Sequence[UnitSpec], config: GenerateConfig, workers: int, fn: UnitFn = run_unit
 ) -> Iterator[tuple[UnitSpec, Shard]]:
-    """A process pool of ``workers`` (in-process when 1); yields in completion order."""
+    """A process pool of ``workers`` (in-process when 1); yields in completion order.
+
+    Leaving the iteration early (an exception, an interrupt, ``close()``) terminates the
+    workers: none goes on with the remaining units after its driver stopped."""
     if workers <= 1:
         for u in units:
             yield u, fn(u, config)
         return
     import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     # spawn: forking a process that has initialised torch/OpenMP threads can deadlock
-    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-        pending = {pool.submit(fn, u, config): u for u in units}
-        while pending:
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                yield pending.pop(f), f.result()
+    with mp.get_context("spawn").Pool(processes=workers) as pool:  # exit = terminate
+        jobs = [(fn, u, config) for u in units]
+        yield from pool.imap_unordered(_run_one, jobs, chunksize=1)
+
+
+def _run_one(job: tuple[UnitFn, UnitSpec, GenerateConfig]) -> tuple[UnitSpec, Shard]:
+    fn, unit, config = job
+    return unit, fn(unit, config)
 
 
 def run_ray(
