@@ -148,15 +148,20 @@ def test_infeasible_cell_is_a_dash(menagerie_root, tmp_path, monkeypatch):
 
 def test_nominal_reproduces_the_records_of_the_protocol_before_the_gap(menagerie_root, tmp_path):
     """``--reality nominal`` is the protocol as it was (records of commit b71779d on the
-    same case: 1 object, 1 direction, 2 trials, n 16, fixed + dexnoma + noranking), with
-    the samples used as sampled, as they were then (``clearance=False``)."""
+    same case: 1 object, 1 direction, 2 trials, n 16), with the samples used as sampled,
+    as they were then (``clearance=False``). Only ``fixed``'s records are compared since
+    the shipped model was retrained (16 December): ``dexnoma`` and ``noranking`` sample
+    the model, whose samples changed; ``fixed`` plans, ranks nothing and rolls out in the
+    same seeded worlds, so it still pins the protocol's planning, draws and physics."""
     from pathlib import Path
 
     from dexnoma.sim.reality import RealityGap
 
-    want = json.loads((Path(__file__).parent / "data/nominal_records_b71779d.json").read_text())
+    recorded = json.loads((Path(__file__).parent / "data/nominal_records_b71779d.json").read_text())
+    want = [w for w in recorded if w["method"] == "fixed"]
+    assert len(want) == 1
     config = ProtocolConfig(
-        methods=("fixed", "dexnoma", "noranking"), directions=1, trials=2, n=16, workers=1,
+        methods=("fixed",), directions=1, trials=2, n=16, workers=1,
         frames=False, metrics=False, reality=RealityGap("nominal"), clearance=False,
     )  # fmt: skip
     result = run_protocol("procedural:1:100", tmp_path, config)
