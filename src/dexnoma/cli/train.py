@@ -74,21 +74,6 @@ def _resolve_config(args):
     return config, False
 
 
-def _clip_joints(data_path: str, train_ds, val_ds) -> dict[str, Any]:
-    import json
-
-    from dexnoma.generative.data import clip_training_joints
-    from dexnoma.hand.model import load_hand
-
-    config = Path(data_path) / "config.json"  # a dataset store names its hand
-    hand_name = "allegro"
-    if config.is_file():
-        hand_name = json.loads(config.read_text()).get("hand", hand_name)
-    hand = load_hand(hand_name)
-    changed = clip_training_joints([train_ds, val_ds], hand.joint_lower, hand.joint_upper)
-    return {"hand": hand_name, "poses_changed": changed}
-
-
 def run(args) -> int:
     from dexnoma.generative.checkpoint import CHECKPOINT_FILE, MODEL_FILE
     from dexnoma.generative.data import load_training_data
@@ -97,10 +82,8 @@ def run(args) -> int:
     resolve_device(args.device)  # a bad --device fails before any work
     config, resuming = _resolve_config(args)
     train_ds, val_ds, info = load_training_data(
-        args.data, config.train.val_fraction, config.train.seed
+        args.data, config.train.val_fraction, config.train.seed, clip_joints=args.clip_joints
     )
-    if args.clip_joints:
-        info["clipped_joints"] = _clip_joints(args.data, train_ds, val_ds)
     if resuming:
         sys.stderr.write(f"train: resuming {args.out}\n")
     sys.stderr.write(

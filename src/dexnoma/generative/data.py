@@ -20,6 +20,7 @@ datasets; a directory is read as a consolidated dataset store
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import zipfile
@@ -145,9 +146,13 @@ def read_npz(path: str | os.PathLike) -> TensorPoseDataset:
 
 
 def load_training_data(
-    path: str | os.PathLike, val_fraction: float, seed: int
+    path: str | os.PathLike, val_fraction: float, seed: int, clip_joints: bool = False
 ) -> tuple[Dataset, Dataset | None, dict[str, Any]]:
-    """``--data`` → ``(train, val or None, info)``; ``info`` goes into ``config.json``."""
+    """``--data`` → ``(train, val or None, info)``; ``info`` goes into ``config.json``.
+
+    ``clip_joints``: clip the poses' joints to the limits of the dataset's hand (a store's
+    ``config.json`` names it; ``allegro`` for ``.npz``), :func:`clip_training_joints`;
+    ``info["clipped_joints"]`` records the hand and how many poses changed."""
     path = Path(path)
     if path.is_dir():
         from dexnoma.data.torch_dataset import PoseDataset
@@ -155,16 +160,26 @@ def load_training_data(
         train, val = PoseDataset(path, "train"), PoseDataset(path, "val")
         if len(train) == 0:
             raise TrainingDataError(f"{path}: the train split holds no successful poses")
+        val = val if len(val) else None
         info = {"path": str(path.resolve()), "kind": "store", "split": "store train/val"}
-        return train, (val if len(val) else None), info | _sizes(train, val)
-    data = read_npz(path)
-    train, val = split_by_object(data, val_fraction, seed)
-    info = {
-        "path": str(path.resolve()),
-        "kind": "npz",
-        "split": f"{val_fraction:g} of the objects held out (seed {seed})",
-        "num_objects": int(torch.unique(data.objects()).numel()),
-    }
+        recipe = path / "config.json"
+        hand = json.loads(recipe.read_text()).get("hand") if recipe.is_file() else None
+    else:
+        data = read_npz(path)
+        train, val = split_by_object(data, val_fraction, seed)
+        info = {
+            "path": str(path.resolve()),
+            "kind": "npz",
+            "split": f"{val_fraction:g} of the objects held out (seed {seed})",
+            "num_objects": int(torch.unique(data.objects()).numel()),
+        }
+        hand = None
+    if clip_joints:
+        from dexnoma.hand.model import load_hand
+
+        limits = load_hand(hand or "allegro")
+        changed = clip_training_joints([train, val], limits.joint_lower, limits.joint_upper)
+        info["clipped_joints"] = {"hand": hand or "allegro", "poses_changed": changed}
     return train, val, info | _sizes(train, val)
 
 
@@ -185,8 +200,7 @@ def clip_training_joints(datasets: list[Dataset | None], lower: Tensor, upper: T
                 f"cannot clip the joints of a {type(data).__name__}: it has no (N, {POSE_DIM}) "
                 "poses tensor; clip them when writing the data instead"
             )
-        lo, hi = lower.to(poses), upper.to(poses)
-        clipped = torch.maximum(torch.minimum(poses[:, 9:], hi), lo)
+        clipped = poses[:, 9:].clamp(lower.to(poses), upper.to(poses))
         changed += int((clipped != poses[:, 9:]).any(dim=1).sum())
         poses[:, 9:] = clipped
     return changed
