@@ -2,7 +2,7 @@
 
     python benchmarks/table1_data_scale.py --data DATASET --out runs/table1 \\
         [--fractions 0.02,0.2,0.5,1] [--seeds 0,1,2] [--samples 200] [--steps 10] \\
-        [--epochs 30] [--max-test-units 40]
+        [--epochs 30 | --train-steps 1500] [--one-per-object] [--max-test-units 40]
 
 For each seed and fraction: train the ``small`` preset on that fraction of the *training
 objects* (a seeded subset, all their successful poses), sample ``--samples`` poses per
@@ -10,7 +10,13 @@ test unit (test-split object × direction; DDIM, ``--steps``), clear them of tab
 object as ``dexnoma sample`` does (``generative/clearance.py``; ``--no-clearance``: as
 sampled), validate them in MuJoCo in the unit's direction-canonical frame, and count the
 test objects with at least one successful pose. Prints mean ± std over seeds per fraction
-and writes ``table1.json``. Runs are resumable (each training run resumes from its folder).
+and writes ``table1.json``. Runs are resumable (each training run resumes from its folder
+and a finished run's count is kept in its ``table1_run.json``).
+
+``--train-steps N`` gives every fraction the same number of optimiser steps (the epochs
+are ``ceil(N / steps per epoch)``) instead of the same ``--epochs``: equal compute, so the
+curve shows what more data buys and not what more steps buy. ``--one-per-object`` keeps
+one test unit (the first direction) per test object.
 """
 
 from __future__ import annotations
@@ -61,6 +67,8 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=200)
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--train-steps", type=int, default=None, help="same steps per run")
+    ap.add_argument("--one-per-object", action="store_true")
     ap.add_argument("--max-test-units", type=int, default=None)
     ap.add_argument("--no-clearance", action="store_true", help="validate the raw samples")
     args = ap.parse_args()
@@ -69,6 +77,8 @@ def main() -> None:
     units, poses = read_table(args.data, "units"), read_table(args.data, "poses")
     train_objects = sorted(dict(root.attrs["splits"])["train"])
     test_rows = np.flatnonzero((units["split"] == "test") & (units["error"] == ""))
+    if args.one_per_object:
+        test_rows = test_rows[np.unique(units["object_id"][test_rows], return_index=True)[1]]
     if args.max_test_units:
         test_rows = test_rows[: args.max_test_units]
     sims = {
@@ -87,28 +97,43 @@ def main() -> None:
         for frac in (float(f) for f in args.fractions.split(",")):
             subset = order[: max(1, round(frac * len(order)))]
             run = out / f"f{frac:g}_s{seed}"
-            config = preset("small").with_train(epochs=args.epochs, seed=seed)
-            train(
-                config,
-                training_subset(units, poses, subset),
-                None,
-                run,
-                device="cpu",
-                progress=False,
-                tensorboard=False,
-            )
+            done = run / "table1_run.json"
+            if done.exists():
+                solved = set(json.loads(done.read_text())["solved"])
+                results.setdefault(f"{frac:g}", []).append(len(solved))
+                print(f"seed {seed} fraction {frac:g}: {len(solved)} (kept)", flush=True)
+                continue
+            data = training_subset(units, poses, subset)
+            config = preset("small").with_train(seed=seed)
+            epochs = args.epochs
+            if args.train_steps:
+                per_epoch = -(-len(data) // config.train.batch_size)
+                epochs = max(1, -(-args.train_steps // per_epoch))
+            config = config.with_train(epochs=epochs)
+            train(config, data, None, run, device="cpu", progress=False, tensorboard=False)
             model = load_model(run)
             bps = units["bps"][test_rows]
             samples = sample(model, bps, args.samples, steps=args.steps, seed=seed)
             solved: set[str] = set()
             for k, r in enumerate(test_rows):
                 sim, geometry = sims[int(r)]
-                poses = samples[k]
+                candidates = samples[k]
                 if geometry is not None:
-                    poses = clear_samples(poses, geometry)[0].astype(np.float32)
-                report = validate(sim, poses, (1.0, 0.0, 0.0), "push", workers=2)
+                    candidates = clear_samples(candidates, geometry)[0].astype(np.float32)
+                report = validate(sim, candidates, (1.0, 0.0, 0.0), "push", workers=2)
                 if report.summary()["num_success"] > 0:
                     solved.add(str(units["object_id"][r]))
+            done.write_text(
+                json.dumps(
+                    {
+                        "solved": sorted(solved),
+                        "objects": len(subset),
+                        "poses": len(data),
+                        "epochs": epochs,
+                        "test_units": len(test_rows),
+                    }
+                )
+            )
             results.setdefault(f"{frac:g}", []).append(len(solved))
             print(
                 f"seed {seed} fraction {frac:g} ({len(subset)} objects): "
@@ -122,7 +147,7 @@ def main() -> None:
     }
     for f, row in table.items():
         print(f"fraction {f}: {row['mean']:.1f} ± {row['std']:.1f}")
-    (out / "table1.json").write_text(json.dumps(table, indent=1))
+    (out / "table1.json").write_text(json.dumps({"args": vars(args), "table": table}, indent=1))
 
 
 if __name__ == "__main__":

@@ -71,7 +71,9 @@ def test_cache_hit_returns_identical_parts_without_rerunning(
     assert not first.from_cache
     assert first.cache_path is not None and first.cache_path.is_file()
     assert first.cache_path.parent == tmp_path
-    assert [p.name for p in tmp_path.iterdir()] == [first.cache_path.name]  # no temp left
+    lock = first.cache_path.with_suffix(".lock").name
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == sorted([first.cache_path.name, lock])  # no temp left
     stamp = first.cache_path.stat().st_mtime_ns
 
     def no_coacd(*args: object, **kwargs: object) -> None:
@@ -166,3 +168,80 @@ def test_a_native_coacd_abort_fails_the_mesh_not_the_process(shared_objects: Pat
         pytest.skip("this CoACD build no longer aborts on the mesh")
     parts = convex_decomposition(mesh, use_cache=False).parts
     assert len(parts) >= 1 and all(is_convex(p) for p in parts)
+
+
+def _decompose_in_child(mesh: trimesh.Trimesh, cache_dir: str, started, result) -> None:
+    started.set()
+    result.put(convex_decomposition(mesh, cache_dir=cache_dir).from_cache)
+
+
+def test_a_process_waiting_on_the_key_lock_reads_the_cache(
+    l_shape: trimesh.Trimesh, tmp_path: Path
+) -> None:
+    """While one process holds a mesh's lock (running CoACD), another that needs the same
+    mesh waits and then reads the cache instead of decomposing it a second time."""
+    import multiprocessing
+    import time
+
+    pytest.importorskip("fcntl")
+    key = cache_key(l_shape, CoacdConfig())
+    path = tmp_path / f"{key}.npz"
+    raw = [
+        (np.asarray(p.vertices), np.asarray(p.faces))
+        for p in convex_decomposition(l_shape, use_cache=False).parts
+    ]
+    ctx = multiprocessing.get_context("fork")
+    started, result = ctx.Event(), ctx.Queue()
+    with decompose_module.key_lock(path):
+        child = ctx.Process(
+            target=_decompose_in_child, args=(l_shape, str(tmp_path), started, result)
+        )
+        child.start()
+        assert started.wait(30)
+        time.sleep(0.5)  # the child found no cache and now waits on the lock
+        assert child.is_alive()
+        decompose_module._save_parts(path, key, raw)
+    assert result.get(timeout=60) is True  # it read what this process wrote
+    child.join(10)
+
+
+def test_coacd_child_dies_with_its_parent(tmp_path: Path) -> None:
+    """A CoACD child outlives no parent: kill the parent, the child is gone (Linux)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG is Linux-only")
+    pid_file = tmp_path / "child.pid"
+    child_code = (
+        "import os, sys, time; from dexnoma.objects.coacd_process import die_with_parent; "
+        f"die_with_parent(int(sys.argv[1])); open({str(pid_file)!r}, 'w').write(str(os.getpid())); "
+        "time.sleep(60)"
+    )
+    parent_code = (
+        "import os, subprocess, sys, time; "
+        f"subprocess.Popen([sys.executable, '-c', {child_code!r}, str(os.getpid())]); "
+        "time.sleep(60)"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", parent_code])
+    deadline = time.monotonic() + 60
+    while not pid_file.exists() or not pid_file.read_text():
+        assert time.monotonic() < deadline, "the child never started"
+        time.sleep(0.1)
+    child_pid = int(pid_file.read_text())
+    os.kill(child_pid, 0)  # alive while the parent is
+    parent.send_signal(signal.SIGKILL)
+    parent.wait(10)
+    for _ in range(100):
+        try:
+            os.kill(child_pid, 0)
+        except ProcessLookupError:
+            return
+        # a zombie is reaped by init; /proc shows its state until then
+        status = Path(f"/proc/{child_pid}/status")
+        if status.exists() and "State:\tZ" in status.read_text():
+            return
+        time.sleep(0.1)
+    pytest.fail("the CoACD child outlived its parent")

@@ -6,12 +6,15 @@ CoACD aborts the whole process on some meshes (``std::logic_error: unexpected co
 was hit`` on pybullet random shape 000 of ``../shared/objects``, a C++ ``terminate`` no
 ``try`` can catch). The child reads the mesh from an ``.npz``, runs ``coacd.run_coacd``
 and writes the parts to another ``.npz`` (no pickling either way); a child that dies
-raises :class:`~dexnoma.errors.MeshError` naming the exit status.
+raises :class:`~dexnoma.errors.MeshError` naming the exit status. On Linux the child is
+killed when its parent exits (``prctl(PR_SET_PDEATHSIG)``): a dataset worker stopped with
+SIGTERM does not leave its CoACD run going on alone.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -28,7 +31,15 @@ def run_isolated(vertices: np.ndarray, faces: np.ndarray, params: dict) -> list:
         src, dst = Path(tmp) / "mesh.npz", Path(tmp) / "parts.npz"
         np.savez(src, vertices=np.asarray(vertices, np.float64), faces=np.asarray(faces, np.int64))
         proc = subprocess.run(
-            [sys.executable, "-m", __name__, str(src), str(dst), json.dumps(params)],
+            [
+                sys.executable,
+                "-m",
+                __name__,
+                str(src),
+                str(dst),
+                json.dumps(params),
+                str(os.getpid()),
+            ],
             capture_output=True,
             text=True,
         )
@@ -43,7 +54,21 @@ def run_isolated(vertices: np.ndarray, faces: np.ndarray, params: dict) -> list:
             return [(data[f"vertices_{i}"], data[f"faces_{i}"]) for i in range(n)]
 
 
-def _main(src: str, dst: str, params: str) -> None:
+def die_with_parent(parent_pid: int) -> None:
+    """Have the kernel SIGKILL this process when its parent exits (Linux; elsewhere only
+    the check below), and exit now if ``parent_pid`` is already gone."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _main(src: str, dst: str, params: str, parent_pid: str | None = None) -> None:
+    if parent_pid is not None:
+        die_with_parent(int(parent_pid))
     import coacd
 
     coacd.set_log_level("error")
@@ -58,4 +83,4 @@ def _main(src: str, dst: str, params: str) -> None:
 
 
 if __name__ == "__main__":
-    _main(*sys.argv[1:4])
+    _main(*sys.argv[1:5])

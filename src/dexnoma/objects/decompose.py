@@ -4,9 +4,11 @@ MuJoCo collides convex hulls only, so a non-convex object is represented by a se
 convex parts. :func:`convex_decomposition` runs CoACD (``coacd.run_coacd``) once per
 (mesh, parameters) and caches the parts in ``$DEXNOMA_CACHE_DIR/coacd`` (default
 ``~/.cache/dexnoma/coacd``) as ``<sha256>.npz`` (read with ``allow_pickle=False``),
-written atomically (temporary file, then rename). The key hashes the mesh's vertices and
-faces, the CoACD parameters and the CoACD version. A convex mesh short-circuits to its
-hull (one part) without CoACD.
+written atomically (temporary file, then rename). Where ``fcntl`` exists (POSIX), a
+per-key lock file (``<sha256>.lock``, left in place) makes processes that need the same
+new mesh at once run CoACD once: the others wait and read the cache. The key hashes the
+mesh's vertices and faces, the CoACD parameters and the CoACD version. A convex mesh
+short-circuits to its hull (one part) without CoACD.
 
 The default :class:`CoacdConfig` is modest: a concavity threshold of 0.1 and at most 12
 parts, with reduced sampling and search (``resolution`` 1000, ``preprocess_resolution`` 30,
@@ -20,6 +22,8 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -154,6 +158,24 @@ def _load_parts(path: Path, key: str) -> list[tuple[np.ndarray, np.ndarray]] | N
         return None
 
 
+@contextmanager
+def key_lock(cache_path: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``cache_path`` with suffix ``.lock`` (a no-op
+    without ``fcntl``)."""
+    try:
+        import fcntl
+    except ImportError:  # Windows: no cross-process lock, at worst CoACD runs twice
+        yield
+        return
+    cache_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(cache_path.with_suffix(".lock"), "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
 def convex_decomposition(
     mesh: trimesh.Trimesh,
     config: CoacdConfig | None = None,
@@ -173,11 +195,18 @@ def convex_decomposition(
         )
     key = cache_key(mesh, config)
     path = (Path(cache_dir) if cache_dir is not None else default_cache_dir()) / f"{key}.npz"
-    cached = _load_parts(path, key) if use_cache else None
-    from_cache = cached is not None
-    raw = cached if cached is not None else _run_coacd(mesh, config)
-    if not from_cache and use_cache:
-        _save_parts(path, key, raw)
+    if not use_cache:
+        raw, from_cache = _run_coacd(mesh, config), False
+    else:
+        raw = _load_parts(path, key)
+        from_cache = raw is not None
+        if raw is None:
+            with key_lock(path):
+                raw = _load_parts(path, key)  # another process may have made it meanwhile
+                from_cache = raw is not None
+                if raw is None:
+                    raw = _run_coacd(mesh, config)
+                    _save_parts(path, key, raw)
     parts = tuple(trimesh.Trimesh(v, f, process=True).convex_hull for v, f in raw)
     return Decomposition(
         parts=parts, from_cache=from_cache, convex=False, cache_path=path if use_cache else None
