@@ -122,6 +122,21 @@ def test_resume_skips_finished_cells_and_gives_the_same_table(tiny, tmp_path, mo
     # other settings in the same folder: a one-line error, not mixed results
     with pytest.raises(ConfigError, match="other settings.*trials"):
         run_protocol("procedural:1:100", copy, ProtocolConfig(methods=("fixed",), trials=3))
+    # a grasp model may be named later (no grasp-model cells yet), then no other one
+    same = dict(directions=1, trials=2, n=16, workers=1)
+    grasp_a, grasp_b = tmp_path / "grasp_a", tmp_path / "grasp_b"
+    again = run_protocol(
+        "procedural:1:100",
+        copy,
+        ProtocolConfig(methods=("fixed",), grasp_model=str(grasp_a), **same),
+    )
+    assert again.new_cells == 0
+    with pytest.raises(ConfigError, match="other settings.*grasp_model"):
+        run_protocol(
+            "procedural:1:100",
+            copy,
+            ProtocolConfig(methods=("fixed",), grasp_model=str(grasp_b), **same),
+        )
 
 
 def test_infeasible_cell_is_a_dash(menagerie_root, tmp_path, monkeypatch):

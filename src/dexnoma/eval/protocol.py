@@ -121,6 +121,8 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
         new = json.loads(json.dumps(config.resume_key()))
         if old is not None:
             old.setdefault("clearance", False)  # reports from before the step used raw samples
+            if old.get("grasp_model") is None:  # no grasp-model cells yet: they may be added
+                old["grasp_model"] = new.get("grasp_model")
         if old is not None and old != new:
             diff = ", ".join(
                 f"{k} {old.get(k)!r} → {v!r}" for k, v in new.items() if old.get(k) != v
