@@ -16,7 +16,8 @@ and a finished run's count is kept in its ``table1_run.json``).
 ``--train-steps N`` gives every fraction the same number of optimiser steps (the epochs
 are ``ceil(N / steps per epoch)``) instead of the same ``--epochs``: equal compute, so the
 curve shows what more data buys and not what more steps buy. ``--one-per-object`` keeps
-one test unit (the first direction) per test object.
+one test unit (the first direction) per test object; ``--max-test-units K`` keeps a fixed
+random subset of K of the test units (seed 0, the same for every run).
 """
 
 from __future__ import annotations
@@ -79,8 +80,9 @@ def main() -> None:
     test_rows = np.flatnonzero((units["split"] == "test") & (units["error"] == ""))
     if args.one_per_object:
         test_rows = test_rows[np.unique(units["object_id"][test_rows], return_index=True)[1]]
-    if args.max_test_units:
-        test_rows = test_rows[: args.max_test_units]
+    if args.max_test_units and args.max_test_units < len(test_rows):  # a fixed random subset
+        keep = np.random.default_rng(0).permutation(len(test_rows))[: args.max_test_units]
+        test_rows = test_rows[np.sort(keep)]
     sims = {
         int(r): unit_sim(
             str(units["path"][r]),
@@ -120,7 +122,7 @@ def main() -> None:
                 candidates = samples[k]
                 if geometry is not None:
                     candidates = clear_samples(candidates, geometry)[0].astype(np.float32)
-                report = validate(sim, candidates, (1.0, 0.0, 0.0), "push", workers=2)
+                report = validate(sim, candidates, (1.0, 0.0, 0.0), "push", workers=1)
                 if report.summary()["num_success"] > 0:
                     solved.add(str(units["object_id"][r]))
             done.write_text(

@@ -89,3 +89,62 @@ def test_wrong_pose_width_is_rejected(menagerie_root):
     hand = load_hand("allegro")
     with pytest.raises(ValueError, match="needs 25"):
         hand.forward_kinematics(torch.zeros(2, 24, dtype=torch.float64))
+
+
+@pytest.mark.parametrize("name", ["allegro", "leap"])
+def test_point_jacobian_matches_mujoco_mj_jac(menagerie_root, name):
+    """∂x/∂q of the contact candidates (their links' joints only) against mj_jac."""
+    import mujoco
+
+    from dexnoma.hand.kinematics import point_jacobian
+
+    hand = load_hand(name)
+    poses = _random_poses(hand, 3, seed=7)
+    rot, pos = hand.forward_kinematics(poses)
+    cand = hand.contact_candidates()
+    pick = torch.arange(0, len(cand), 37)
+    link = cand.link[pick]
+    x = rot[:, link] @ cand.points[pick][..., None]
+    x = x.squeeze(-1) + pos[:, link]
+    jac = point_jacobian(hand.tree, rot, pos, x, link)  # (B, n, 3, J)
+    assert jac.shape == (3, len(pick), 3, hand.num_joints)
+    model = load_hand_mjmodel(hand.spec, floating_base=True)
+    data = mujoco.MjData(model)
+    pose = HandPose.from_vector(poses)
+    quat = matrix_to_quat(pose.rotation).numpy()
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in hand.link_names]
+    jacp = np.zeros((3, model.nv))
+    for b in range(3):
+        data.qpos[:3], data.qpos[3:7], data.qpos[7:] = pose.t[b], quat[b], pose.q[b]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        for i, l in enumerate(link.tolist()):
+            mujoco.mj_jac(model, data, jacp, None, x[b, i].numpy(), ids[l])
+            np.testing.assert_allclose(jac[b, i].numpy(), jacp[:, 6:], atol=1e-9)
+
+
+def test_point_jacobian_is_the_fk_derivative_float64(menagerie_root):
+    """Finite differences of FK in each joint, and first-order differentiable itself."""
+    from dexnoma.hand.kinematics import point_jacobian
+
+    hand = load_hand("allegro")
+    pose = _random_poses(hand, 2, seed=3)
+    cand = hand.contact_candidates()
+    link, local = cand.link[::50], cand.points[::50]
+
+    def points(p):
+        rot, pos = hand.forward_kinematics(p)
+        return (rot[:, link] @ local[..., None]).squeeze(-1) + pos[:, link]
+
+    rot, pos = hand.forward_kinematics(pose)
+    jac = point_jacobian(hand.tree, rot, pos, points(pose), link)
+    h = 1e-6
+    for j in range(hand.num_joints):
+        step = torch.zeros_like(pose)
+        step[:, 9 + j] = h
+        fd = (points(pose + step) - points(pose - step)) / (2 * h)
+        torch.testing.assert_close(jac[..., j], fd, atol=1e-7, rtol=0)
+    pose = pose.clone().requires_grad_(True)
+    rot, pos = hand.forward_kinematics(pose)
+    f = lambda p: point_jacobian(hand.tree, *hand.forward_kinematics(p), points(p), link).sum()  # noqa: E731
+    assert torch.autograd.gradcheck(f, (pose,), eps=1e-6, atol=1e-5)

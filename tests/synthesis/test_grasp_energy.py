@@ -46,3 +46,45 @@ def test_grasp_synthesis_selects_one_contact_per_tip(menagerie_root):
     tip_links = torch.tensor([hand.tree.link_index(t) for t in hand.spec.tip_bodies])
     assert res.contact_idx.shape == (4, 4)
     assert (cand.link[torch.as_tensor(res.contact_idx)] == tip_links).all()
+
+
+def test_squeeze_closure_energy_gradient_float64(menagerie_root):
+    """E with fc_form squeeze (levers from the hand's Jacobian) against finite differences."""
+    from dataclasses import replace
+
+    from dexnoma.synthesis.run import GRASP_WEIGHTS
+
+    hand = load_hand("allegro")
+    ball = sphere_object(torch.float64)
+    cfg = EnergyConfig(
+        weights=replace(GRASP_WEIGHTS, dis=0.0, pen=0.0, spen=0.0, tpen=0.0, joints=0.0),
+        use_direction=False,
+        fc_form="squeeze",
+        num_hand_points=64,
+        num_object_points=64,
+    )
+    energy = TipContactEnergy(hand, ball, cfg, seed=0)
+    pose = grasp_init(hand, ball.surface_points, 2, torch.Generator().manual_seed(1))
+    idx = torch.tensor([[3, 10, 40, 7], [0, 20, 5, 60]])
+    unit = TipContactEnergy(hand, ball, replace(cfg, fc_form="unit"), seed=0)
+    assert not torch.allclose(energy(pose, idx)[0], unit(pose, idx)[0])
+    pose.requires_grad_(True)
+    assert torch.autograd.gradcheck(
+        lambda p: energy(p, idx)[0], (pose,), eps=1e-7, atol=1e-5, rtol=1e-3
+    )
+
+
+def test_squeeze_closure_is_for_fingertip_grasps():
+    import pytest
+
+    from dexnoma.errors import ConfigError
+    from dexnoma.synthesis.run import SynthesisConfig
+
+    squeeze = EnergyConfig(fc_form="squeeze", use_direction=False)
+    SynthesisConfig(task="grasp", energy=squeeze).validate()
+    with pytest.raises(ConfigError, match="task grasp and grasp_contacts tips"):
+        SynthesisConfig(task="push", energy=EnergyConfig(fc_form="squeeze")).validate()
+    with pytest.raises(ConfigError, match="task grasp and grasp_contacts tips"):
+        SynthesisConfig(task="grasp", energy=squeeze, grasp_contacts="any").validate()
+    with pytest.raises(ConfigError, match="fc_form must be unit or squeeze"):
+        SynthesisConfig(task="grasp", energy=EnergyConfig(fc_form="wrench")).validate()

@@ -41,6 +41,53 @@ def test_force_closure_gradient():
     assert torch.autograd.gradcheck(lambda a, b: terms.force_closure(a, b, c), (x, n))
 
 
+def _lever_jacobian(levers: list[float]) -> torch.Tensor:
+    """``(1, n, 3, n)``: contact i moves along its own x at ``levers[i]`` m/rad (joint i)."""
+    n = len(levers)
+    jac = torch.zeros(1, n, 3, n, dtype=f64)
+    for i, lever in enumerate(levers):
+        jac[0, i, 0, i] = lever
+    return jac
+
+
+def test_squeeze_force_closure_equal_levers_is_force_closure():
+    x, n = _sphere_contacts()
+    n = n + torch.tensor([0.0, 0.3, 0.1], dtype=f64)  # not closed, so the value is not 0
+    n = torch.nn.functional.normalize(n, dim=-1)
+    c = torch.zeros(3, dtype=f64)
+    jac = torch.zeros(1, 4, 3, 4, dtype=f64)
+    jac[0, torch.arange(4), :, torch.arange(4)] = 0.05 * n[0]  # every ‖a_i‖ = 0.05
+    got = terms.squeeze_force_closure(x, n, c, jac)
+    assert got.item() == pytest.approx(terms.force_closure(x, n, c).item(), rel=1e-12)
+
+
+def test_squeeze_force_closure_unequal_levers():
+    """Two opposed contacts: unit forces cancel, squeeze forces 1/l² do not."""
+    x = torch.tensor([[[0.05, 0, 0], [-0.05, 0, 0]]], dtype=f64)
+    n = torch.tensor([[[1.0, 0, 0], [-1.0, 0, 0]]], dtype=f64)
+    c = torch.zeros(3, dtype=f64)
+    assert terms.force_closure(x, n, c).item() == pytest.approx(0.0, abs=1e-15)
+    jac = _lever_jacobian([0.04, 0.08])
+    lam = torch.tensor([1 / 0.04**2, 1 / 0.08**2], dtype=f64)
+    lam = lam / lam.mean()  # 1.6 and 0.4: a net force of 1.2 along +x
+    expected = float((lam[0] - lam[1]) ** 2)
+    assert terms.squeeze_force_closure(x, n, c, jac).item() == pytest.approx(expected)
+    assert expected == pytest.approx(1.44)
+    # a contact whose normal no joint moves along gets the floor, not an infinity
+    jac[0, 1, 0, 1] = 0.0
+    assert torch.isfinite(terms.squeeze_force_closure(x, n, c, jac)).all()
+
+
+def test_squeeze_force_closure_gradient():
+    x = torch.randn(2, 4, 3, dtype=f64, requires_grad=True)
+    n = torch.nn.functional.normalize(torch.randn(2, 4, 3, dtype=f64), dim=-1).requires_grad_()
+    jac = (0.05 * torch.randn(2, 4, 3, 16, dtype=f64)).requires_grad_()
+    c = torch.randn(3, dtype=f64)
+    assert torch.autograd.gradcheck(
+        lambda a, b, j: terms.squeeze_force_closure(a, b, c, j), (x, n, jac)
+    )
+
+
 def test_contact_distance_standoff():
     r, standoff = 0.05, 0.002
     d = torch.tensor([[standoff, standoff + 0.01, standoff - 0.003]], dtype=f64)

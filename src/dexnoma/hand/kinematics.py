@@ -200,3 +200,47 @@ def _per_link(link_rot: Tensor, link_index: Tensor, vectors: Tensor) -> Tensor:
     inverse = torch.empty_like(order)
     inverse[order] = torch.arange(len(order), device=order.device)
     return out.transpose(1, 2).index_select(1, inverse)
+
+
+def point_jacobian(
+    tree: KinematicTree, link_rot: Tensor, link_pos: Tensor, points: Tensor, link_index: Tensor
+) -> Tensor:
+    """∂x/∂q of points fixed to links, the root held still: ``(B, n, 3, J)``.
+
+    Args:
+        tree: the hand's tree (one joint per body, as Allegro and LEAP).
+        link_rot ``(B, L, 3, 3)``, link_pos ``(B, L, 3)``: from :func:`forward_kinematics`.
+        points ``(B, n, 3)``: the points in the pose frame.
+        link_index ``(n,)`` or ``(B, n)`` long: the link each point is fixed to.
+
+    Column ``j`` is ``w_j × (x − o_j)`` for a hinge (axis ``w_j`` through ``o_j``, pose
+    frame) and ``w_j`` for a slide, when joint ``j`` moves the point's link (its own joint
+    or an ancestor's), else 0. Differentiable w.r.t. the pose (first order).
+    """
+    if len(set(tree.joint_body)) != len(tree.joint_body):
+        raise ValueError("point_jacobian needs one joint per body")
+    moves = torch.zeros(tree.num_links, tree.num_joints, dtype=torch.bool)
+    for link in range(tree.num_links):
+        chain, b = set(), link
+        while b > 0:
+            chain.add(b)
+            b = tree.parent[b]
+        for j, jb in enumerate(tree.joint_body):
+            moves[link, j] = jb in chain
+    body = torch.tensor(tree.joint_body, device=link_rot.device)
+    rot_j = link_rot.index_select(1, body)  # (B, J, 3, 3)
+    axis = (rot_j @ tree.joint_axis[None, :, :, None]).squeeze(-1)  # (B, J, 3)
+    origin = link_pos.index_select(1, body) + (rot_j @ tree.joint_anchor[None, :, :, None]).squeeze(
+        -1
+    )
+    hinge = torch.tensor([t == HINGE for t in tree.joint_type], device=points.device)
+    arm = points[:, :, None, :] - origin[:, None]  # (B, n, J, 3)
+    cols = torch.where(
+        hinge[None, None, :, None],
+        torch.cross(axis[:, None].expand_as(arm), arm, dim=-1),
+        axis[:, None].expand_as(arm),
+    )
+    mask = moves.to(points.device)[link_index]  # (n, J) or (B, n, J)
+    if mask.dim() == 2:
+        mask = mask[None]
+    return (cols * mask[..., None].to(cols.dtype)).transpose(-1, -2)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from dexnoma.hand.kinematics import point_jacobian
 from dexnoma.hand.model import HandModel
 from dexnoma.synthesis import penetration, terms
 
@@ -48,6 +49,9 @@ class EnergyConfig:
     ``contact_min_separation``: δ of the contact-spread term E_ff (m).
     ``ff_form``: ``"spread"`` (Get a Grip's −Σ ‖x_i − x_j‖, the paper's source; default by
     measurement, ``docs/synthesis.md``) or ``"hinge"`` (E_ff = Σ max(0, δ − ‖x_i − x_j‖)).
+    ``fc_form``: ``"unit"`` (E_fc of unit normals, DexGraspNet's) or ``"squeeze"`` (each
+    normal weighted by the force the squeeze presses that contact with,
+    ``terms.squeeze_force_closure``; for grasps, whose contacts are fingertips).
     ``num_hand_points`` / ``num_object_points``: surface samples for the penetration terms.
     """
 
@@ -55,6 +59,7 @@ class EnergyConfig:
     standoff: float = 0.002
     contact_min_separation: float = 0.02
     ff_form: str = "spread"
+    fc_form: str = "unit"
     num_hand_points: int = 512
     num_object_points: int = 256
     use_direction: bool = True
@@ -161,8 +166,14 @@ class Energy:
         d_contact, n_contact = sdf_with_normals(self.obj.sdf, x)
         v_palm = hand.palm_normal(pose, rot)
         palm_center = pos[:, hand.palm_index] + rot[:, hand.palm_index] @ self.palm_center_local
+        center = self.obj.center.to(x)
+        if cfg.fc_form == "squeeze":
+            jac = point_jacobian(hand.tree, rot, pos, x, link)
+            fc = terms.squeeze_force_closure(x, n_contact, center, jac)
+        else:
+            fc = terms.force_closure(x, n_contact, center)
         out = {
-            "fc": terms.force_closure(x, n_contact, self.obj.center.to(x)),
+            "fc": fc,
             "dis": terms.contact_distance(d_contact, cfg.standoff),
             "joints": terms.joint_limits(pose[:, 9:], hand.joint_lower, hand.joint_upper),
             "pen_hand_in_object": self.hand_in_object(rot, pos),

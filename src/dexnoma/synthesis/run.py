@@ -82,6 +82,14 @@ class SynthesisConfig:
         ff_form = self.resolved_energy().ff_form
         if ff_form not in ("hinge", "spread"):
             raise ConfigError(f"ff_form must be hinge or spread, got {ff_form!r}")
+        fc_form = self.resolved_energy().fc_form
+        if fc_form not in ("unit", "squeeze"):
+            raise ConfigError(f"fc_form must be unit or squeeze, got {fc_form!r}")
+        if fc_form == "squeeze" and (self.task != "grasp" or self.grasp_contacts != "tips"):
+            raise ConfigError(
+                "fc_form squeeze weighs fingertip contacts: use it with task grasp and "
+                "grasp_contacts tips"
+            )
         push_direction(self.direction)
 
     def to_dict(self) -> dict:

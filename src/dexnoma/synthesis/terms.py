@@ -29,6 +29,42 @@ def force_closure(contact_points: Tensor, contact_normals: Tensor, center: Tenso
     return force.square().sum(-1) + torque.square().sum(-1)
 
 
+def squeeze_force_closure(
+    contact_points: Tensor,
+    contact_normals: Tensor,
+    center: Tensor,
+    contact_jacobian: Tensor,
+    min_lever_sq: float = 1e-6,
+) -> Tensor:
+    """E_fc with the forces a squeeze presses with instead of unit forces.
+
+    Squeezing a finger by a distance ``s`` along its steepest approach to the object (the
+    joint direction ``a_i = J_iᵀ n_i``: the squeeze of DexGraspBench's test with our
+    pre-grasp, ``sim/dexgraspbench.py``) with position servos of stiffness ``k`` holds,
+    at rest against the object, joint torques ``k s a_i / ‖a_i‖²``, which a normal force
+    ``λ_i = k s / ‖a_i‖²`` along ``n_i`` balances (``J_iᵀ (λ_i n_i) = λ_i a_i``). Unequal
+    levers give unequal forces: four unit normals that cancel (E_fc = 0) can still push the
+    object out of the hand when squeezed. This is E_fc with ``λ_i / mean(λ)`` in place of
+    1 (E_fc itself when the ``‖a_i‖`` are equal):
+
+        E = ‖Σ_i λ̂_i n_i‖² + ‖Σ_i λ̂_i (x_i − c) × n_i‖²
+
+    Args:
+        contact_points ``(B, n, 3)``, contact_normals ``(B, n, 3)`` (unit, outward),
+        center ``(3,)``: as :func:`force_closure`.
+        contact_jacobian ``(B, n, 3, J)``: ∂x_i/∂q of each contact (its finger's joints;
+        ``hand.kinematics.point_jacobian``), m/rad.
+        min_lever_sq: floor of ``‖a_i‖²`` (m²; a contact no joint can press).
+    """
+    a = (contact_normals[..., :, None] * contact_jacobian).sum(-2)  # (B, n, J)
+    lam = 1.0 / a.square().sum(-1).clamp_min(min_lever_sq)
+    lam = lam / lam.mean(-1, keepdim=True)
+    forces = lam[..., None] * contact_normals
+    force = forces.sum(dim=1)
+    torque = torch.cross(contact_points - center, forces, dim=-1).sum(dim=1)
+    return force.square().sum(-1) + torque.square().sum(-1)
+
+
 def contact_distance(contact_sdf: Tensor, standoff: float) -> Tensor:
     """E_dis = Σ_i |d(x_i) − standoff|: the selected contacts sit ``standoff`` m off the
     surface (a *pre*-contact pose). ``contact_sdf (B, n)`` → ``(B,)``."""
