@@ -9,8 +9,9 @@ objects* (a seeded subset, all their successful poses), sample ``--samples`` pos
 test unit (test-split object × direction; DDIM, ``--steps``), clear them of table and
 object as ``dexnoma sample`` does (``generative/clearance.py``; ``--no-clearance``: as
 sampled), validate them in MuJoCo in the unit's direction-canonical frame, and count the
-test objects with at least one successful pose. Prints mean ± std over seeds per fraction
-and writes ``table1.json``. Runs are resumable (each training run resumes from its folder
+test objects with at least one successful pose (the paper's count) and the fraction of
+all samples that succeed (which does not saturate). Prints mean ± std over seeds per
+fraction and writes ``table1.json``. Runs are resumable (each training run resumes from its folder
 and a finished run's count is kept in its ``table1_run.json``).
 
 ``--train-steps N`` gives every fraction the same number of optimiser steps (the epochs
@@ -59,6 +60,24 @@ def unit_sim(path: str, scale: float, angle: float, clearance: bool):
     return ObjectSim.from_mesh(mesh, parts, ValidateConfig()), geometry
 
 
+def evaluate(model, units, test_rows, sims, args, seed: int) -> dict:
+    """Sample, clear and validate every test unit: ``solved`` (object ids with ≥ 1
+    success) and ``successes`` (successful samples per test unit)."""
+    samples = sample(model, units["bps"][test_rows], args.samples, steps=args.steps, seed=seed)
+    solved: set[str] = set()
+    successes: list[int] = []
+    for k, r in enumerate(test_rows):
+        sim, geometry = sims[int(r)]
+        candidates = samples[k]
+        if geometry is not None:
+            candidates = clear_samples(candidates, geometry)[0].astype(np.float32)
+        report = validate(sim, candidates, (1.0, 0.0, 0.0), "push", workers=1)
+        successes.append(int(report.summary()["num_success"]))
+        if successes[-1] > 0:
+            solved.add(str(units["object_id"][r]))
+    return {"solved": sorted(solved), "successes": successes}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", required=True)
@@ -93,6 +112,7 @@ def main() -> None:
         for r in test_rows
     }
     results: dict[str, list[int]] = {}
+    rates: dict[str, list[float]] = {}
     out = Path(args.out)
     for seed in (int(s) for s in args.seeds.split(",")):
         order = list(np.random.default_rng(seed).permutation(train_objects))
@@ -100,55 +120,51 @@ def main() -> None:
             subset = order[: max(1, round(frac * len(order)))]
             run = out / f"f{frac:g}_s{seed}"
             done = run / "table1_run.json"
-            if done.exists():
-                solved = set(json.loads(done.read_text())["solved"])
-                results.setdefault(f"{frac:g}", []).append(len(solved))
-                print(f"seed {seed} fraction {frac:g}: {len(solved)} (kept)", flush=True)
-                continue
-            data = training_subset(units, poses, subset)
-            config = preset("small").with_train(seed=seed)
-            epochs = args.epochs
-            if args.train_steps:
-                per_epoch = -(-len(data) // config.train.batch_size)
-                epochs = max(1, -(-args.train_steps // per_epoch))
-            config = config.with_train(epochs=epochs)
-            train(config, data, None, run, device="cpu", progress=False, tensorboard=False)
-            model = load_model(run)
-            bps = units["bps"][test_rows]
-            samples = sample(model, bps, args.samples, steps=args.steps, seed=seed)
-            solved: set[str] = set()
-            for k, r in enumerate(test_rows):
-                sim, geometry = sims[int(r)]
-                candidates = samples[k]
-                if geometry is not None:
-                    candidates = clear_samples(candidates, geometry)[0].astype(np.float32)
-                report = validate(sim, candidates, (1.0, 0.0, 0.0), "push", workers=1)
-                if report.summary()["num_success"] > 0:
-                    solved.add(str(units["object_id"][r]))
-            done.write_text(
-                json.dumps(
-                    {
-                        "solved": sorted(solved),
-                        "objects": len(subset),
-                        "poses": len(data),
-                        "epochs": epochs,
-                        "test_units": len(test_rows),
-                    }
-                )
-            )
-            results.setdefault(f"{frac:g}", []).append(len(solved))
+            kept = json.loads(done.read_text()) if done.exists() else {}
+            if "successes" in kept:
+                row = kept
+            else:  # train (or resume), then sample and validate
+                data = training_subset(units, poses, subset)
+                config = preset("small").with_train(seed=seed)
+                epochs = args.epochs
+                if args.train_steps:
+                    per_epoch = -(-len(data) // config.train.batch_size)
+                    epochs = max(1, -(-args.train_steps // per_epoch))
+                config = config.with_train(epochs=epochs)
+                train(config, data, None, run, device="cpu", progress=False, tensorboard=False)
+                row = {
+                    **evaluate(load_model(run), units, test_rows, sims, args, seed),
+                    "objects": len(subset),
+                    "poses": len(data),
+                    "epochs": epochs,
+                    "test_units": len(test_rows),
+                }
+                done.write_text(json.dumps(row))
+            results.setdefault(f"{frac:g}", []).append(len(row["solved"]))
+            rate = float(np.mean(row["successes"])) / args.samples
+            rates.setdefault(f"{frac:g}", []).append(rate)
             print(
                 f"seed {seed} fraction {frac:g} ({len(subset)} objects): "
-                f"{len(solved)} of {len(set(units['object_id'][test_rows]))} test objects "
-                "solved",
+                f"{len(row['solved'])} of {len(set(units['object_id'][test_rows]))} test "
+                f"objects solved, {100 * rate:.1f} % of the samples succeed",
                 flush=True,
             )
     table = {
-        f: {"mean": float(np.mean(v)), "std": float(np.std(v)), "runs": v}
+        f: {
+            "mean": float(np.mean(v)),
+            "std": float(np.std(v)),
+            "runs": v,
+            "sample_success_mean": float(np.mean(rates[f])),
+            "sample_success_std": float(np.std(rates[f])),
+            "sample_success_runs": rates[f],
+        }
         for f, v in results.items()
     }
     for f, row in table.items():
-        print(f"fraction {f}: {row['mean']:.1f} ± {row['std']:.1f}")
+        print(
+            f"fraction {f}: {row['mean']:.1f} ± {row['std']:.1f} objects; samples "
+            f"{100 * row['sample_success_mean']:.1f} ± {100 * row['sample_success_std']:.1f} %"
+        )
     (out / "table1.json").write_text(json.dumps({"args": vars(args), "table": table}, indent=1))
 
 
