@@ -18,7 +18,9 @@ and a finished run's count is kept in its ``table1_run.json``).
 are ``ceil(N / steps per epoch)``) instead of the same ``--epochs``: equal compute, so the
 curve shows what more data buys and not what more steps buy. ``--one-per-object`` keeps
 one test unit (the first direction) per test object; ``--max-test-units K`` keeps a fixed
-random subset of K of the test units (seed 0, the same for every run).
+random subset of K of the test units (seed 0, the same for every run). ``--model RUN``
+evaluates one trained model on the same units and seeds instead (a reference row,
+``table1_model.json``).
 """
 
 from __future__ import annotations
@@ -91,6 +93,7 @@ def main() -> None:
     ap.add_argument("--one-per-object", action="store_true")
     ap.add_argument("--max-test-units", type=int, default=None)
     ap.add_argument("--no-clearance", action="store_true", help="validate the raw samples")
+    ap.add_argument("--model", default=None, help="evaluate this trained model instead")
     args = ap.parse_args()
     torch.set_num_threads(1)
     root = open_store(args.data)
@@ -114,6 +117,15 @@ def main() -> None:
     results: dict[str, list[int]] = {}
     rates: dict[str, list[float]] = {}
     out = Path(args.out)
+    if args.model:  # a reference row: one trained model, the same test units and seeds
+        rows = {}
+        for seed in (int(s) for s in args.seeds.split(",")):
+            rows[seed] = evaluate(load_model(args.model), units, test_rows, sims, args, seed)
+            rate = float(np.mean(rows[seed]["successes"])) / args.samples
+            print(f"seed {seed}: {len(rows[seed]['solved'])} solved, {100 * rate:.1f} %")
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table1_model.json").write_text(json.dumps({"args": vars(args), "runs": rows}))
+        return
     for seed in (int(s) for s in args.seeds.split(",")):
         order = list(np.random.default_rng(seed).permutation(train_objects))
         for frac in (float(f) for f in args.fractions.split(",")):
