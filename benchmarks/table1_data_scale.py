@@ -118,9 +118,9 @@ def main() -> None:
     rates: dict[str, list[float]] = {}
     out = Path(args.out)
     if args.model:  # a reference row: one trained model, the same test units and seeds
-        rows = {}
+        rows, model = {}, load_model(args.model)
         for seed in (int(s) for s in args.seeds.split(",")):
-            rows[seed] = evaluate(load_model(args.model), units, test_rows, sims, args, seed)
+            rows[seed] = evaluate(model, units, test_rows, sims, args, seed)
             rate = float(np.mean(rows[seed]["successes"])) / args.samples
             print(f"seed {seed}: {len(rows[seed]['solved'])} solved, {100 * rate:.1f} %")
         out.mkdir(parents=True, exist_ok=True)

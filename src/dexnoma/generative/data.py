@@ -164,6 +164,7 @@ def load_training_data(
         info = {"path": str(path.resolve()), "kind": "store", "split": "store train/val"}
         recipe = path / "config.json"
         hand = json.loads(recipe.read_text()).get("hand") if recipe.is_file() else None
+        hand = hand or "allegro"
     else:
         data = read_npz(path)
         train, val = split_by_object(data, val_fraction, seed)
@@ -173,13 +174,13 @@ def load_training_data(
             "split": f"{val_fraction:g} of the objects held out (seed {seed})",
             "num_objects": int(torch.unique(data.objects()).numel()),
         }
-        hand = None
+        hand = "allegro"
     if clip_joints:
         from dexnoma.hand.model import load_hand
 
-        limits = load_hand(hand or "allegro")
+        limits = load_hand(hand)
         changed = clip_training_joints([train, val], limits.joint_lower, limits.joint_upper)
-        info["clipped_joints"] = {"hand": hand or "allegro", "poses_changed": changed}
+        info["clipped_joints"] = {"hand": hand, "poses_changed": changed}
     return train, val, info | _sizes(train, val)
 
 

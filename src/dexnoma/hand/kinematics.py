@@ -10,6 +10,7 @@ model offset is replaced by the floating-base pose ``[t, rot6d]``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import torch
@@ -52,6 +53,19 @@ class KinematicTree:
 
     def link_index(self, name: str) -> int:
         return self.body_names.index(name)
+
+    @cached_property
+    def joint_moves_link(self) -> Tensor:
+        """``(L, J)`` bool: joint ``j`` moves link ``l`` (it is ``l``'s joint or an
+        ancestor's); on the CPU, computed once per tree."""
+        moves = torch.zeros(self.num_links, self.num_joints, dtype=torch.bool)
+        for link in range(1, self.num_links):
+            chain, b = set(), link
+            while b > 0:
+                chain.add(b)
+                b = self.parent[b]
+            moves[link] = torch.tensor([jb in chain for jb in self.joint_body])
+        return moves
 
     def to(self, dtype: torch.dtype | None = None, device=None) -> KinematicTree:
         def move(x: Tensor) -> Tensor:
@@ -219,20 +233,11 @@ def point_jacobian(
     """
     if len(set(tree.joint_body)) != len(tree.joint_body):
         raise ValueError("point_jacobian needs one joint per body")
-    moves = torch.zeros(tree.num_links, tree.num_joints, dtype=torch.bool)
-    for link in range(tree.num_links):
-        chain, b = set(), link
-        while b > 0:
-            chain.add(b)
-            b = tree.parent[b]
-        for j, jb in enumerate(tree.joint_body):
-            moves[link, j] = jb in chain
     body = torch.tensor(tree.joint_body, device=link_rot.device)
     rot_j = link_rot.index_select(1, body)  # (B, J, 3, 3)
     axis = (rot_j @ tree.joint_axis[None, :, :, None]).squeeze(-1)  # (B, J, 3)
-    origin = link_pos.index_select(1, body) + (rot_j @ tree.joint_anchor[None, :, :, None]).squeeze(
-        -1
-    )
+    anchor = (rot_j @ tree.joint_anchor[None, :, :, None]).squeeze(-1)
+    origin = link_pos.index_select(1, body) + anchor  # (B, J, 3)
     hinge = torch.tensor([t == HINGE for t in tree.joint_type], device=points.device)
     arm = points[:, :, None, :] - origin[:, None]  # (B, n, J, 3)
     cols = torch.where(
@@ -240,7 +245,7 @@ def point_jacobian(
         torch.cross(axis[:, None].expand_as(arm), arm, dim=-1),
         axis[:, None].expand_as(arm),
     )
-    mask = moves.to(points.device)[link_index]  # (n, J) or (B, n, J)
+    mask = tree.joint_moves_link.to(points.device)[link_index]  # (n, J) or (B, n, J)
     if mask.dim() == 2:
         mask = mask[None]
     return (cols * mask[..., None].to(cols.dtype)).transpose(-1, -2)

@@ -176,6 +176,18 @@ def key_lock(cache_path: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+def _decompose_once(path: Path, key: str, mesh: trimesh.Trimesh, config: CoacdConfig):
+    """Under the key's lock: the parts another process cached meanwhile (``from_cache``
+    True), else CoACD's, cached. Returns ``(raw parts, from_cache)``."""
+    with key_lock(path):
+        raw = _load_parts(path, key)
+        if raw is not None:
+            return raw, True
+        raw = _run_coacd(mesh, config)
+        _save_parts(path, key, raw)
+        return raw, False
+
+
 def convex_decomposition(
     mesh: trimesh.Trimesh,
     config: CoacdConfig | None = None,
@@ -195,18 +207,12 @@ def convex_decomposition(
         )
     key = cache_key(mesh, config)
     path = (Path(cache_dir) if cache_dir is not None else default_cache_dir()) / f"{key}.npz"
-    if not use_cache:
-        raw, from_cache = _run_coacd(mesh, config), False
-    else:
-        raw = _load_parts(path, key)
-        from_cache = raw is not None
-        if raw is None:
-            with key_lock(path):
-                raw = _load_parts(path, key)  # another process may have made it meanwhile
-                from_cache = raw is not None
-                if raw is None:
-                    raw = _run_coacd(mesh, config)
-                    _save_parts(path, key, raw)
+    raw = _load_parts(path, key) if use_cache else None
+    from_cache = raw is not None
+    if raw is None and not use_cache:
+        raw = _run_coacd(mesh, config)
+    elif raw is None:
+        raw, from_cache = _decompose_once(path, key, mesh, config)
     parts = tuple(trimesh.Trimesh(v, f, process=True).convex_hull for v, f in raw)
     return Decomposition(
         parts=parts, from_cache=from_cache, convex=False, cache_path=path if use_cache else None

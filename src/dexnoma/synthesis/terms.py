@@ -59,10 +59,7 @@ def squeeze_force_closure(
     a = (contact_normals[..., :, None] * contact_jacobian).sum(-2)  # (B, n, J)
     lam = 1.0 / a.square().sum(-1).clamp_min(min_lever_sq)
     lam = lam / lam.mean(-1, keepdim=True)
-    forces = lam[..., None] * contact_normals
-    force = forces.sum(dim=1)
-    torque = torch.cross(contact_points - center, forces, dim=-1).sum(dim=1)
-    return force.square().sum(-1) + torque.square().sum(-1)
+    return force_closure(contact_points, lam[..., None] * contact_normals, center)
 
 
 def contact_distance(contact_sdf: Tensor, standoff: float) -> Tensor:
