@@ -54,6 +54,27 @@ def test_synthesize_writes_a_pose_file(menagerie_root, box_path, tmp_path, capsy
     assert (tmp_path / "poses.npz.json").is_file()
 
 
+def test_grasps_carry_the_squeeze_filter_scores_and_the_filter_keeps_the_predicted(
+    menagerie_root, box_path, tmp_path, capsys
+):
+    args = ["synthesize", str(box_path), "--task", "grasp", "--n", "6", "--iters", "40"]
+    rc = main([*args, "--out", str(tmp_path / "all.npz"), "--json"])
+    assert rc == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    labels = load_poses(tmp_path / "all.npz").labels
+    assert summary["num_poses"] == summary["num_optimised"] == 6
+    assert labels["squeeze_force"].shape == (6,) and (labels["squeeze_force"] >= 0).all()
+    assert labels["predicted_hold"].dtype == bool
+    assert summary["num_predicted_hold"] == int(labels["predicted_hold"].sum())
+    rc = main([*args, "--grasp-filter", "--out", str(tmp_path / "kept.npz"), "--json"])
+    assert rc == 0
+    kept = load_poses(tmp_path / "kept.npz")
+    want = labels["predicted_hold"]
+    assert len(kept.poses) == int(want.sum())  # same seed: the same grasps, filtered
+    assert np.allclose(kept.labels["squeeze_force"], labels["squeeze_force"][want])
+    assert kept.labels["predicted_hold"].all()
+
+
 @pytest.mark.parametrize(
     ("extra", "needle"),
     [
@@ -61,6 +82,7 @@ def test_synthesize_writes_a_pose_file(menagerie_root, box_path, tmp_path, capsy
         (["--direction", "0,0"], "non-zero"),
         (["--task", "throw"], "unknown task"),
         (["--hand", "robotiq"], "unknown hand"),
+        (["--grasp-filter"], "--task grasp"),
     ],
 )
 def test_bad_options_exit_2(menagerie_root, box_path, tmp_path, capsys, extra, needle):

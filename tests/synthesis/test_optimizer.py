@@ -85,3 +85,36 @@ def test_same_seed_same_result(setup):
     a = optimize(energy, pose, len(energy.candidates), cfg, torch.Generator().manual_seed(3))
     b = optimize(energy, pose, len(energy.candidates), cfg, torch.Generator().manual_seed(3))
     assert torch.equal(a.pose, b.pose) and torch.equal(a.contact_idx, b.contact_idx)
+
+
+def test_projected_joints_stay_within_the_limits(setup, menagerie_root):
+    """With ``project_joints`` every step's joints are clamped into the limits (the start
+    too, here pushed 0.5 rad past them); without it the same start stays outside."""
+    energy, pose = setup
+    hand = load_hand("allegro", dtype=f32)
+    lo, hi = hand.joint_lower, hand.joint_upper
+    start = pose.clone()
+    start[:, 9:] = hi + 0.5
+    cfg = OptimizerConfig(iterations=30, project_joints=True)
+    poses = []
+    res = optimize(
+        energy,
+        start,
+        len(energy.candidates),
+        cfg,
+        torch.Generator().manual_seed(4),
+        callback=lambda k, p, e: poses.append(p.clone()),
+        joint_limits=(lo, hi),
+    )
+    for p in [*poses, res.pose]:
+        assert torch.all(p[:, 9:] >= lo - 1e-6) and torch.all(p[:, 9:] <= hi + 1e-6)
+    free = optimize(
+        energy,
+        start,
+        len(energy.candidates),
+        dataclasses.replace(cfg, project_joints=False, iterations=1),
+        torch.Generator().manual_seed(4),
+    )
+    assert torch.any(free.pose[:, 9:] > hi + 0.1)
+    with pytest.raises(ValueError, match="joint_limits"):
+        optimize(energy, start, len(energy.candidates), cfg, torch.Generator().manual_seed(4))

@@ -34,6 +34,12 @@ def register(subparsers: Any) -> None:
         help="object resting pose: auto, stable, keep or a stable-pose index (default auto)",
     )
     p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument(
+        "--grasp-filter",
+        action="store_true",
+        help="grasp: keep only grasps predicted to hold (a balanced squeeze of >= 30 N "
+        "within the joint limits; every grasp file carries the scores as labels)",
+    )
     p.add_argument("--out", required=True, help="output pose file (.npz)")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
     p.set_defaults(func=run)
@@ -66,6 +72,8 @@ def run(args) -> int:
         optimizer=OptimizerConfig(iterations=args.iters),
     )
     config.validate()
+    if args.grasp_filter and args.task != "grasp":
+        raise ConfigError("--grasp-filter selects grasps; use it with --task grasp")
     mesh, T_obj_input = load_object(args.mesh, scale=args.scale, pose=_pose_arg(args.pose))
     t0 = time.perf_counter()
 
@@ -89,6 +97,16 @@ def run(args) -> int:
         "clearance_shift": result.clearance_shift,
     }
     labels.update({f"energy_{k}": v for k, v in result.terms.items()})
+    poses = result.poses
+    num_optimised = len(poses)
+    if args.task == "grasp":  # the kinematic squeeze filter's scores (docs/sim.md)
+        from dexnoma.synthesis.grasp_filter import grasp_scores
+
+        labels.update(grasp_scores(mesh, parts, poses, hand=args.hand))
+        if args.grasp_filter:
+            keep = labels["predicted_hold"]
+            poses = poses[keep]
+            labels = {k: v[keep] for k, v in labels.items()}
     cfg = config.to_dict()
     cfg.update(
         mesh_scale=args.scale, object_pose=args.pose, T_obj_input=np.asarray(T_obj_input).tolist()
@@ -96,7 +114,7 @@ def run(args) -> int:
     out = save_poses(
         args.out,
         PoseFile(
-            poses=result.poses,
+            poses=poses,
             frame="object",
             task=args.task,
             direction=(u[0], u[1]),
@@ -121,12 +139,13 @@ def run(args) -> int:
     summary = {
         "out": str(out),
         "task": args.task,
-        "num_poses": int(len(result.poses)),
+        "num_poses": int(len(poses)),
+        "num_optimised": num_optimised,
         "iterations": args.iters,
         "seconds": round(result.seconds, 3),
-        "poses_per_second": round(len(result.poses) / max(result.seconds, 1e-9), 3),
+        "poses_per_second": round(num_optimised / max(result.seconds, 1e-9), 3),
         "pose_iterations_per_second": round(
-            len(result.poses) * args.iters / max(result.seconds, 1e-9), 1
+            num_optimised * args.iters / max(result.seconds, 1e-9), 1
         ),
         "setup_seconds": round(decomposition_seconds + result.setup_seconds, 3),
         "setup_seconds_decomposition": round(decomposition_seconds, 3),
@@ -138,6 +157,8 @@ def run(args) -> int:
         "energy_initial_mean": float(history[0]),
         "clearance_shift_median": float(np.median(result.clearance_shift)),
     }
+    if args.task == "grasp":
+        summary["num_predicted_hold"] = int(labels["predicted_hold"].sum() if len(poses) else 0)
     if args.task != "grasp":
         summary["palm_alignment_deg_median"] = float(
             np.median(palm_alignment_deg(hand, result.poses, u))
@@ -146,7 +167,9 @@ def run(args) -> int:
         print_json(summary)
     else:
         sys.stdout.write(
-            f"wrote {summary['num_poses']} {args.task} poses to {out} in "
+            f"wrote {summary['num_poses']} {args.task} poses"
+            + (f" (of {num_optimised}, filtered)" if args.grasp_filter else "")
+            + f" to {out} in "
             f"{summary['seconds']:.1f} s; energy {summary['energy_initial_mean']:.1f}"
             f" → {summary['energy_mean']:.1f} (mean)\n"
         )

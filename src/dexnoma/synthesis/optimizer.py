@@ -4,7 +4,8 @@ Each step: resample every selected contact index with probability ``switch_proba
 (uniform over all candidates, so the Table II counts set how often palm, links and tips
 are chosen); take an RMSProp-style step ``pose -= s_k · ∇E / (√v + ε)`` with
 ``v ← μ · mean_B(∇E²) + (1 − μ) · v`` and ``s_k = step_size · decay^⌊k / step_period⌋``;
-accept per pose with the Metropolis rule ``u < exp((E_old − E_new) / T_k)``,
+with ``project_joints``, clamp the proposal's joints into the hand's limits; accept per
+pose with the Metropolis rule ``u < exp((E_old − E_new) / T_k)``,
 ``T_k = T0 · decay^⌊k / annealing_period⌋``; restore rejected poses and contacts.
 (The μ-weighting of the *new* squared gradient is DexGraspNet's; we keep it so that the
 paper's μ = 0.98 means what it meant there.)
@@ -25,7 +26,9 @@ from dexnoma.geometry.rotations import normalize_rot6d
 
 @dataclass(frozen=True)
 class OptimizerConfig:
-    """Table IV. ``num_contacts``: contacts selected per pose."""
+    """Table IV. ``num_contacts``: contacts selected per pose. ``project_joints``: clamp
+    every proposal's joints into the limits given to :func:`optimize` (not in the paper,
+    whose E_joints penalty alone leaves annealed grasps up to 1 rad out, ``docs/sim.md``)."""
 
     switch_probability: float = 0.5
     mu: float = 0.98
@@ -37,6 +40,7 @@ class OptimizerConfig:
     step_decay: float = 0.95
     num_contacts: int = 4
     iterations: int = 2000
+    project_joints: bool = False
 
     def compressed(self) -> OptimizerConfig:
         """The Table IV schedule squeezed into ``iterations``: both decay periods scaled by
@@ -94,11 +98,17 @@ def optimize(
     config: OptimizerConfig,
     generator: torch.Generator,
     callback: Callable[[int, Tensor, Tensor], None] | None = None,
+    joint_limits: tuple[Tensor, Tensor] | None = None,
 ) -> OptimizationResult:
     """Minimise ``energy`` from ``pose (B, D)``; randomness only from ``generator``.
 
-    ``generator`` must live on ``pose.device``.
+    ``generator`` must live on ``pose.device``. ``joint_limits``: ``(lower (J,), upper
+    (J,))`` of ``pose[:, 9:]``, required with ``config.project_joints`` (the start is
+    clamped too).
     """
+    if config.project_joints and joint_limits is None:
+        raise ValueError("project_joints needs joint_limits")
+    lower, upper = joint_limits if config.project_joints else (None, None)
     t0 = time.perf_counter()
     b = pose.shape[0]
     dev = pose.device
@@ -106,6 +116,8 @@ def optimize(
         0, num_candidates, (b, config.num_contacts), generator=generator, device=dev
     )
     pose = pose.detach().clone()
+    if lower is not None:
+        pose[:, 9:] = torch.clamp(pose[:, 9:], lower, upper)
     e, parts, grad = _energy_and_grad(energy, pose, idx)
     ema = torch.zeros(pose.shape[1], dtype=pose.dtype, device=dev)
     hist_e, hist_a = [float(e.mean())], []
@@ -114,6 +126,8 @@ def optimize(
         ema = config.mu * grad.square().mean(0) + (1 - config.mu) * ema
         new_pose = pose - step * grad / (ema.sqrt() + 1e-6)
         new_pose[:, 3:9] = normalize_rot6d(new_pose[:, 3:9])
+        if lower is not None:
+            new_pose[:, 9:] = torch.clamp(new_pose[:, 9:], lower, upper)
         switch = torch.rand(idx.shape, generator=generator, device=dev) < config.switch_probability
         new_idx = torch.where(
             switch,

@@ -195,7 +195,10 @@ def synthesize(
             pose0 = grasp_init(hand, geometry.surface_points, b, init_gen, config.init)
         else:
             pose0 = push_init(hand, geometry.surface_points, u, b, init_gen, config.init)
-        batches.append(optimize(energy, pose0, energy.num_local, opt_config, opt_gen))
+        limits = (hand.joint_lower, hand.joint_upper)
+        batches.append(
+            optimize(energy, pose0, energy.num_local, opt_config, opt_gen, joint_limits=limits)
+        )
         if progress is not None:
             progress(start + b)
     terms = {k: torch.cat([r.terms[k] for r in batches]).cpu().numpy() for k in batches[0].terms}

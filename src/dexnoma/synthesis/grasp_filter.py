@@ -1,0 +1,90 @@
+"""Which synthesised grasps will hold: a kinematic filter before any physics test.
+
+    scores = grasp_scores(mesh, parts, poses)          # {name: (n,)}
+    keep = scores["predicted_hold"]
+
+A grasp is predicted to hold when its squeeze can balance on the object with at least
+``min_squeeze_force`` of normal force (``sim/squeeze.py``: an LP over the grasp's MuJoCo
+contacts, friction pyramids and the servos' torques) and its joints are within the hand's
+limits to ``max_joint_violation`` (the optimiser's E_joints is a penalty: annealed grasps
+end up to 1 rad out, a configuration the hand cannot take). No dynamics run, so the filter
+reads no test's outcome. Measured on 224 grasps of 7 scans (``docs/sim.md``, "A squeeze
+filter"): the kept third passed DexGraspBench's test 2.5 × as often as all of them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import trimesh
+
+from dexnoma.errors import ConfigError
+from dexnoma.sim.dexgraspbench import DexGraspBenchConfig, build_dgb_scene
+from dexnoma.sim.grasp import _finger_joints
+from dexnoma.sim.squeeze import SqueezeConfig, plan_squeeze
+
+
+@dataclass(frozen=True)
+class GraspFilterConfig:
+    """Attributes:
+    min_squeeze_force: the least planned total normal force (N) of a kept grasp.
+    max_joint_violation: the most a kept grasp's joints may be outside their limits (rad).
+    squeeze: the plan's settings (its ``kp`` is DexGraspBench's servo stiffness).
+    """
+
+    min_squeeze_force: float = 30.0
+    max_joint_violation: float = 0.01
+    squeeze: SqueezeConfig = field(default_factory=SqueezeConfig)
+
+    def validate(self) -> None:
+        if self.min_squeeze_force < 0 or self.max_joint_violation < 0:
+            raise ConfigError("min_squeeze_force and max_joint_violation must be >= 0")
+        self.squeeze.validate()
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def grasp_scores(
+    mesh: trimesh.Trimesh,
+    parts: Sequence[trimesh.Trimesh],
+    poses: np.ndarray,
+    hand: str = "allegro",
+    config: GraspFilterConfig | None = None,
+) -> dict[str, np.ndarray]:
+    """Per grasp of ``poses (n, D)`` (object frame, ``parts`` the object's convex parts):
+
+    - ``squeeze_force (n,)``: the planned total normal force (N), 0 without a plan;
+    - ``squeeze_min_finger_force (n,)``: the weakest finger in contact's share (N), 0 without;
+    - ``joint_violation (n,)``: the largest distance of a joint outside its limits (rad);
+    - ``predicted_hold (n,)`` bool: both within the config's bounds.
+    """
+    config = GraspFilterConfig() if config is None else config
+    config.validate()
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 2:
+        raise ConfigError(f"poses must be (n, D), got shape {poses.shape}")
+    scene = build_dgb_scene(mesh, parts, DexGraspBenchConfig(), hand=hand)
+    if poses.shape[1] != 9 + len(scene.finger_qpos):
+        raise ConfigError(
+            f"poses have {poses.shape[1]} values; the {hand} hand's are "
+            f"{9 + len(scene.finger_qpos)}"
+        )
+    data = scene.make_data()
+    lo, hi = scene.model.jnt_range[_finger_joints(scene)].T
+    force = np.zeros(len(poses))
+    weakest = np.zeros(len(poses))
+    for i, pose in enumerate(poses):
+        plan = plan_squeeze(scene, data, pose, config.squeeze)
+        if plan is not None:
+            force[i], weakest[i] = plan.normal_force, plan.min_finger_force
+    violation = np.maximum(0.0, np.maximum(lo - poses[:, 9:], poses[:, 9:] - hi).max(axis=1))
+    return {
+        "squeeze_force": force,
+        "squeeze_min_finger_force": weakest,
+        "joint_violation": violation,
+        "predicted_hold": (force >= max(config.min_squeeze_force, 1e-9))
+        & (violation <= config.max_joint_violation),
+    }
