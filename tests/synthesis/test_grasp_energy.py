@@ -86,5 +86,5 @@ def test_squeeze_closure_is_for_fingertip_grasps():
         SynthesisConfig(task="push", energy=EnergyConfig(fc_form="squeeze")).validate()
     with pytest.raises(ConfigError, match="task grasp and grasp_contacts tips"):
         SynthesisConfig(task="grasp", energy=squeeze, grasp_contacts="any").validate()
-    with pytest.raises(ConfigError, match="fc_form must be unit or squeeze"):
+    with pytest.raises(ConfigError, match="fc_form must be unit, radius or squeeze"):
         SynthesisConfig(task="grasp", energy=EnergyConfig(fc_form="wrench")).validate()

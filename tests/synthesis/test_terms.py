@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -32,6 +33,15 @@ def test_force_closure_one_sided_contacts():
     torque = torch.cross(x[0] - c, n[0], dim=-1).sum(0)
     expected = 4.0 + float(torque.square().sum())
     assert terms.force_closure(x, n, c).item() == pytest.approx(expected)
+
+
+def test_force_closure_torque_in_object_radii():
+    x = torch.tensor([[[-0.05, 0.01, 0.0], [0.05, 0.03, 0.0]]], dtype=f64)
+    n = torch.tensor([[[-1.0, 0, 0], [1.0, 0, 0]]], dtype=f64)  # forces cancel, torques not
+    c = torch.zeros(3, dtype=f64)
+    metres = terms.force_closure(x, n, c).item()
+    radii = terms.force_closure(x, n, c, length=0.05).item()
+    assert metres == pytest.approx(0.02**2) and radii == pytest.approx((0.02 / 0.05) ** 2)
 
 
 def test_force_closure_gradient():
@@ -86,6 +96,77 @@ def test_squeeze_force_closure_gradient():
     assert torch.autograd.gradcheck(
         lambda a, b, j: terms.squeeze_force_closure(a, b, c, j), (x, n, jac)
     )
+
+
+def test_force_closure_with_friction_analytic_values():
+    zero = torch.zeros(3, dtype=f64)
+    x, n = _sphere_contacts()
+    assert terms.force_closure(x, n, zero, length=0.05).item() < 1e-12
+    # one contact: friction cannot cancel its unit normal force (t ⟂ n): E = 1
+    one = terms.force_closure(x[:, :1], n[:, :1], zero, length=0.05)
+    assert one.item() == pytest.approx(1.0, abs=1e-9)
+    # two contacts at the same point with normals 90° apart: the residual force along
+    # their bisector is √2 − μ√2 (each friction cancels at most μ of it)
+    n2 = torch.tensor([[[1.0, 0, 0], [0, 1.0, 0]]], dtype=f64)
+    x2 = torch.zeros(1, 2, 3, dtype=f64)
+    for mu in (0.2, 0.5):
+        e = terms.force_closure(x2, n2, zero, friction=mu, iterations=300)
+        assert e.item() == pytest.approx(2 * (1 - mu) ** 2, rel=1e-6)
+    assert terms.force_closure(x2, n2, zero, friction=1.0).item() < 1e-9
+    # μ → 0 is DexGraspNet's E_fc
+    xr = torch.randn(2, 4, 3, dtype=f64) * 0.05
+    nr = torch.nn.functional.normalize(torch.randn(2, 4, 3, dtype=f64), dim=-1)
+    assert torch.allclose(
+        terms.force_closure(xr, nr, zero, friction=1e-9),
+        terms.force_closure(xr, nr, zero),
+    )
+
+
+def test_force_closure_with_friction_matches_a_general_solver():
+    scipy_optimize = pytest.importorskip("scipy.optimize")
+    gen = torch.Generator().manual_seed(0)
+    x = torch.randn(3, 4, 3, dtype=f64, generator=gen) * 0.05
+    n = torch.nn.functional.normalize(torch.randn(3, 4, 3, dtype=f64, generator=gen), dim=-1)
+    c, mu, length = torch.zeros(3, dtype=f64), 0.5, 0.05
+    ours = terms.force_closure(x, n, c, friction=mu, length=length, iterations=400)
+    for b in range(3):
+        u, v = (t.numpy() for t in terms.tangent_basis(n[b]))
+        r, nb = (x[b] / length).numpy(), n[b].numpy()
+
+        def objective(ab, u=u, v=v, r=r, nb=nb):
+            ab = ab.reshape(4, 2)
+            f = nb + mu * (ab[:, :1] * u + ab[:, 1:] * v)
+            return float((f.sum(0) ** 2).sum() + (np.cross(r, f).sum(0) ** 2).sum())
+
+        cons = [
+            {"type": "ineq", "fun": (lambda ab, i=i: 1.0 - ab[2 * i] ** 2 - ab[2 * i + 1] ** 2)}
+            for i in range(4)
+        ]
+        best = scipy_optimize.minimize(objective, [0.0] * 8, constraints=cons, method="SLSQP")
+        assert ours[b].item() == pytest.approx(best.fun, rel=1e-4, abs=1e-8)
+
+
+def test_force_closure_with_friction_gradient_is_the_envelope():
+    """The gradient at the inner optimum equals finite differences of the re-solved E."""
+    gen = torch.Generator().manual_seed(1)
+    x = (torch.randn(2, 4, 3, dtype=f64, generator=gen) * 0.05).requires_grad_()
+    n = torch.nn.functional.normalize(torch.randn(2, 4, 3, dtype=f64, generator=gen), dim=-1)
+    n = n.requires_grad_()
+    c = torch.zeros(3, dtype=f64)
+
+    def energy(a, b):
+        return terms.force_closure(a, b, c, length=0.05, iterations=2000).sum()
+
+    gx, gn = torch.autograd.grad(energy(x, n), (x, n))
+    eps = 1e-6
+    for tensor, grad in ((x, gx), (n, gn)):
+        d = torch.randn(tensor.shape, dtype=f64, generator=gen)
+        with torch.no_grad():
+            if tensor is x:
+                fd = (energy(x + eps * d, n) - energy(x - eps * d, n)) / (2 * eps)
+            else:
+                fd = (energy(x, n + eps * d) - energy(x, n - eps * d)) / (2 * eps)
+        assert (grad * d).sum().item() == pytest.approx(fd.item(), rel=1e-4, abs=1e-7)
 
 
 def test_contact_distance_standoff():

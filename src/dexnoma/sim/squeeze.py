@@ -21,7 +21,7 @@ object), find forces ``f_i`` in ``edges``-sided friction pyramids of coefficient
 A linear programme (scipy's HiGHS) per grasp, a few milliseconds with the contact search.
 No dynamics run: the plan reads the grasp's geometry only, so it may select grasps before a
 physics test without reading that test's outcome. Its total force is a grasp quality: of
-224 synthesised grasps, 3 % of those without a plan passed DexGraspBench's test and 62 % of
+224 synthesised grasps, 3 % of those without a plan passed DexGraspBench's test and 60 % of
 those with one (``synthesis/grasp_filter.py``, ``docs/sim.md``). (Squeezing *along* the
 planned torques, a pre-grasp ``q_grasp − τ / kp``, measured no better than the test's own
 per-finger retreat, so the plan only predicts.)

@@ -49,9 +49,12 @@ class EnergyConfig:
     ``contact_min_separation``: δ of the contact-spread term E_ff (m).
     ``ff_form``: ``"spread"`` (Get a Grip's −Σ ‖x_i − x_j‖, the paper's source; default by
     measurement, ``docs/synthesis.md``) or ``"hinge"`` (E_ff = Σ max(0, δ − ‖x_i − x_j‖)).
-    ``fc_form``: ``"unit"`` (E_fc of unit normals, DexGraspNet's) or ``"squeeze"`` (each
-    normal weighted by the force the squeeze presses that contact with,
-    ``terms.squeeze_force_closure``; for grasps, whose contacts are fingertips).
+    ``fc_form``: ``"unit"`` (E_fc of unit normals, torque arms in metres: DexGraspNet's),
+    ``"radius"`` (the same with torque arms in units of the object's radius, so that
+    torque weighs like force; the grasp default by measurement, ``docs/sim.md``) or
+    ``"squeeze"`` (each normal weighted by the force the squeeze presses that contact
+    with, ``terms.squeeze_force_closure``; for grasps, whose contacts are fingertips).
+    ``fc_friction``: μ of friction cones in E_fc (``terms.force_closure``; 0: none).
     ``num_hand_points`` / ``num_object_points``: surface samples for the penetration terms.
     """
 
@@ -60,6 +63,7 @@ class EnergyConfig:
     contact_min_separation: float = 0.02
     ff_form: str = "spread"
     fc_form: str = "unit"
+    fc_friction: float = 0.0
     num_hand_points: int = 512
     num_object_points: int = 256
     use_direction: bool = True
@@ -136,6 +140,9 @@ class Energy:
         gen = torch.Generator().manual_seed(seed)
         pick = torch.randperm(n_obj, generator=gen)[: config.num_object_points]
         self.object_points = obj.surface_points[pick].to(hand.dtype)
+        # the torque arm unit of fc_form "radius": the object's radius about its centre
+        radius = (obj.surface_points - obj.center.to(obj.surface_points)).norm(dim=-1).amax()
+        self.object_radius = max(float(radius), 1e-3)
         self.palm_center_local = _palm_center(hand)
         self.link_spheres = penetration.LinkSpheres.from_geoms(hand.geom_set)
         self.link_points = penetration.LinkPoints.from_points(
@@ -171,7 +178,8 @@ class Energy:
             jac = point_jacobian(hand.tree, rot, pos, x, link)
             fc = terms.squeeze_force_closure(x, n_contact, center, jac)
         else:
-            fc = terms.force_closure(x, n_contact, center)
+            length = self.object_radius if cfg.fc_form == "radius" else 1.0
+            fc = terms.force_closure(x, n_contact, center, length, cfg.fc_friction)
         out = {
             "fc": fc,
             "dis": terms.contact_distance(d_contact, cfg.standoff),

@@ -8,8 +8,8 @@ A grasp is predicted to hold when its squeeze can balance on the object with at 
 contacts, friction pyramids and the servos' torques) and its joints are within the hand's
 limits to ``max_joint_violation`` (the optimiser's E_joints is a penalty: annealed grasps
 end up to 1 rad out, a configuration the hand cannot take). No dynamics run, so the filter
-reads no test's outcome. Measured on 224 grasps of 7 scans (``docs/sim.md``, "A squeeze
-filter"): the kept third passed DexGraspBench's test 2.5 × as often as all of them.
+reads no test's outcome. Measured on 736 grasps of 23 scans (``docs/sim.md``, "A squeeze
+filter"): it keeps 16 %, and 59 % of those pass DexGraspBench's test against 15 % of all.
 """
 
 from __future__ import annotations

@@ -66,8 +66,8 @@ class SynthesisConfig:
     def resolved_energy(self) -> EnergyConfig:
         if self.energy is not None:
             return self.energy
-        if self.task == "grasp":
-            return EnergyConfig(weights=GRASP_WEIGHTS, use_direction=False)
+        if self.task == "grasp":  # E_fc's torque in object radii: docs/sim.md
+            return EnergyConfig(weights=GRASP_WEIGHTS, use_direction=False, fc_form="radius")
         return EnergyConfig()
 
     def validate(self) -> None:
@@ -83,8 +83,13 @@ class SynthesisConfig:
         if ff_form not in ("hinge", "spread"):
             raise ConfigError(f"ff_form must be hinge or spread, got {ff_form!r}")
         fc_form = self.resolved_energy().fc_form
-        if fc_form not in ("unit", "squeeze"):
-            raise ConfigError(f"fc_form must be unit or squeeze, got {fc_form!r}")
+        if fc_form not in ("unit", "radius", "squeeze"):
+            raise ConfigError(f"fc_form must be unit, radius or squeeze, got {fc_form!r}")
+        fc_friction = self.resolved_energy().fc_friction
+        if fc_friction < 0 or (fc_friction > 0 and fc_form == "squeeze"):
+            raise ConfigError(
+                f"fc_friction must be >= 0 and 0 with fc_form squeeze, got {fc_friction}"
+            )
         if fc_form == "squeeze" and (self.task != "grasp" or self.grasp_contacts != "tips"):
             raise ConfigError(
                 "fc_form squeeze weighs fingertip contacts: use it with task grasp and "

@@ -12,21 +12,78 @@ import torch
 from torch import Tensor
 
 
-def force_closure(contact_points: Tensor, contact_normals: Tensor, center: Tensor) -> Tensor:
-    """E_fc = ‖Σ_i n_i‖² + ‖Σ_i (x_i − c) × n_i‖² (Liu et al. 2022, as in DexGraspNet).
+def tangent_basis(normals: Tensor) -> tuple[Tensor, Tensor]:
+    """Two unit tangents ``(..., 3)`` each, orthogonal to the unit ``normals (..., 3)`` and
+    to each other (differentiable; the helper axis is the world axis least aligned)."""
+    helper = torch.zeros_like(normals)
+    axis = normals.abs().argmin(-1, keepdim=True)
+    helper.scatter_(-1, axis, 1.0)
+    u1 = torch.cross(normals, helper, dim=-1)
+    u1 = u1 / u1.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    return u1, torch.cross(normals, u1, dim=-1)
+
+
+def force_closure(
+    contact_points: Tensor,
+    contact_normals: Tensor,
+    center: Tensor,
+    length: float = 1.0,
+    friction: float = 0.0,
+    iterations: int = 60,
+) -> Tensor:
+    """E_fc: the wrench left when each contact presses with a unit normal force (and, with
+    ``friction`` μ > 0, the best friction force its cone allows).
+
+        E = min_{t_i ⟂ n_i, ‖t_i‖ ≤ μ} ‖Σ_i f_i‖² + ‖Σ_i (x_i − c) / L × f_i‖²,  f_i = n_i + t_i
+
+    With μ = 0 and L = 1 m it is DexGraspNet's ‖Σ_i n_i‖² + ‖Σ_i (x_i − c) × n_i‖² (Liu et
+    al. 2022), where the torque part is ~1e-3 of the force part (arms of a few cm): the
+    scale DexGraspNet's and the paper's weights were tuned with. ``length`` L (the object's
+    radius) weighs torque like force. With μ > 0 the inner problem, a convex quadratic over
+    discs, is solved by accelerated projected gradient (FISTA) without gradients; E is then
+    evaluated at that friction, whose parameters ``t_i = μ (a_i u_i + b_i v_i)``
+    (``tangent_basis``) live in unit discs that do not depend on the pose, so by the
+    envelope theorem its gradient is E's. (The normals point out of the object; pressing
+    is ``−n_i``, which does not change E.)
 
     Args:
         contact_points ``(B, n, 3)``: selected contact points x_i on the hand.
         contact_normals ``(B, n, 3)``: object surface normals n_i at x_i (unit, outward).
         center ``(3,)``: the torque reference point c (the object's centre of mass).
-
-    Units: forces are unit normals (dimensionless), torques have metres (arms of a few
-    cm), so the torque part is ~1e-3 of the force part; this is the scale DexGraspNet and
-    the paper's weights were tuned with.
+        length: L (m); friction: μ; iterations: of the inner solver (μ > 0).
+    Returns ``(B,)``.
     """
-    force = contact_normals.sum(dim=1)
-    torque = torch.cross(contact_points - center, contact_normals, dim=-1).sum(dim=1)
-    return force.square().sum(-1) + torque.square().sum(-1)
+    r = (contact_points - center) / length
+    n = contact_normals
+
+    def wrench_sq(f: Tensor) -> Tensor:
+        return f.sum(1).square().sum(-1) + torch.cross(r, f, dim=-1).sum(1).square().sum(-1)
+
+    if friction == 0.0:
+        return wrench_sq(n)
+    u, v = tangent_basis(n)
+
+    def forces(ab: Tensor) -> Tensor:
+        return n + friction * (ab[..., :1] * u + ab[..., 1:] * v)
+
+    with torch.no_grad():
+        k = n.shape[1]
+        lip = 2 * friction**2 * k * (1 + r.detach().square().sum(-1).amax(-1))  # (B,)
+        step = (1.0 / lip)[:, None, None]
+        ab = torch.zeros(*n.shape[:2], 2, dtype=n.dtype, device=n.device)
+        y, t_prev = ab, 1.0
+        for _ in range(iterations):
+            f = forces(y)
+            big_f = f.sum(1, keepdim=True)
+            torque = torch.cross(r, f, dim=-1).sum(1, keepdim=True)
+            g_f = 2 * big_f + 2 * torch.cross(torque.expand_as(r), r, dim=-1)
+            g = friction * torch.stack([(g_f * u).sum(-1), (g_f * v).sum(-1)], dim=-1)
+            nxt = y - step * g
+            nxt = nxt / nxt.norm(dim=-1, keepdim=True).clamp_min(1.0)  # into the unit disc
+            t_next = 0.5 * (1 + (1 + 4 * t_prev**2) ** 0.5)
+            y = nxt + ((t_prev - 1) / t_next) * (nxt - ab)
+            ab, t_prev = nxt, t_next
+    return wrench_sq(forces(ab.detach()))
 
 
 def squeeze_force_closure(
