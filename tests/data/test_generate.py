@@ -205,9 +205,19 @@ def test_cli_grasp_dataset_and_bad_recipe_flags(menagerie_root, objects_dir, tmp
     # DexGraspBench's metrics travel with every grasp (penetration, contacts, Q1)
     assert {"dgb_ho_pene", "dgb_contact_num", "dgb_q1"} <= set(poses)
     assert len(poses["dgb_ho_pene"]) == len(poses["pose"])
-    assert json.loads((out / "config.json").read_text())["validate"] == {
-        "grasp_protocol": "dexgraspbench"
-    }
+    # and the squeeze filter's scores, the same as grasp_scores gives on the stored grasps
+    from dexnoma.data.pipeline import canonical_object
+    from dexnoma.synthesis.grasp_filter import grasp_scores
+
+    mesh, parts = canonical_object(str(box / "box.obj"), 1.0, 0.0)
+    again = grasp_scores(mesh, parts, np.asarray(poses["pose"], dtype=np.float64))
+    assert np.allclose(poses["joint_violation"], again["joint_violation"], atol=1e-5)
+    assert np.allclose(poses["squeeze_force"], again["squeeze_force"], rtol=1e-3, atol=1e-3)
+    hold = (poses["squeeze_force"] >= 30.0) & (poses["joint_violation"] <= 0.01)
+    assert np.array_equal(poses["predicted_hold"], hold)
+    recipe = json.loads((out / "config.json").read_text())
+    assert recipe["validate"] == {"grasp_protocol": "dexgraspbench"}
+    assert recipe["generator_version"] == "2"  # grasp recipes since E_fc in object radii
     assert read_table(out, "units")["error"][0] == ""
     for bad in (
         ["--task", "push", "--protocol", "dexgraspbench"],

@@ -17,7 +17,17 @@ from dexnoma.data.shards import Shard
 from dexnoma.data.units import UnitSpec
 from dexnoma.errors import ConfigError, DexnomaError
 
-GENERATOR_VERSION = "1"
+# The version of what a recipe makes, per task: bumped when the same recipe would make
+# other data. Grasp 2 (16 December): E_fc's torque in object radii (the grasp default,
+# docs/sim.md) and the squeeze-plan labels; push and pull are unchanged since 1.
+GENERATOR_VERSIONS = {"push": "1", "pull": "1", "grasp": "2"}
+
+
+def generator_version(task: str) -> str:
+    """The generator version of a recipe of ``task``."""
+    if task not in GENERATOR_VERSIONS:
+        raise ConfigError(f"task must be one of {sorted(GENERATOR_VERSIONS)}, got {task!r}")
+    return GENERATOR_VERSIONS[task]
 
 
 @dataclass(frozen=True)
@@ -94,6 +104,18 @@ def canonical_object(path: str, scale: float, direction_angle: float):
     return mesh, [p.copy().apply_transform(T) for p in parts]
 
 
+def _squeeze_labels(mesh, parts, poses: np.ndarray, hand: str) -> dict[str, np.ndarray]:
+    """The grasp filter's scores of every grasp (``synthesis/grasp_filter.py``; geometry
+    only, so a model or a selection may use them without reading the test's outcome)."""
+    from dexnoma.synthesis.grasp_filter import grasp_scores
+
+    scores = grasp_scores(mesh, parts, poses, hand=hand)
+    return {
+        name: values.astype(np.float32) if values.dtype.kind == "f" else values
+        for name, values in scores.items()
+    }
+
+
 def run_unit(unit: UnitSpec, config: GenerateConfig) -> Shard:
     """Solve one unit; an object that cannot be loaded gives a shard with ``error`` set."""
     import torch
@@ -104,7 +126,7 @@ def run_unit(unit: UnitSpec, config: GenerateConfig) -> Shard:
         "unit": dataclasses.asdict(unit),
         "unit_id": unit.unit_id,
         "seed": unit.seed(config.seed),
-        "generator_version": GENERATOR_VERSION,
+        "generator_version": generator_version(config.task),
     }
     try:
         return _run(unit, config, meta, t0)
@@ -179,6 +201,7 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
         for name in sorted(k for k in labels if k.startswith("dgb_")):
             values = np.asarray(labels[name])
             arrays[name] = values.astype(np.float32) if values.dtype.kind == "f" else values
+        arrays.update(_squeeze_labels(mesh, parts, report.poses, config.hand))
     for name, values in syn.terms.items():
         arrays[f"energy_{name}"] = values[origin].astype(np.float32)
     summary = report.summary()

@@ -21,7 +21,7 @@ from pathlib import Path
 from dexnoma import __version__
 from dexnoma.atomic import atomic_write_text
 from dexnoma.data.backends import BACKENDS, run_local, run_ray
-from dexnoma.data.pipeline import GENERATOR_VERSION, GenerateConfig
+from dexnoma.data.pipeline import GenerateConfig, generator_version
 from dexnoma.data.shards import Shard, read_shard, shard_path, write_shard
 from dexnoma.data.store import consolidate
 from dexnoma.data.units import list_objects, list_units
@@ -31,7 +31,7 @@ from dexnoma.errors import ConfigError
 def run_recipe(objects_spec: str, config: GenerateConfig) -> dict:
     """The recipe of a run as ``config.json`` records it (JSON values, less
     ``dexnoma_version``)."""
-    recipe = {"objects": str(objects_spec), "generator_version": GENERATOR_VERSION}
+    recipe = {"objects": str(objects_spec), "generator_version": generator_version(config.task)}
     return json.loads(json.dumps({**recipe, **config.to_dict()}))
 
 
@@ -102,7 +102,7 @@ def generate(
     if bar is not None:
         bar.close()
     ordered = [shards[u.unit_id] for u in units]
-    store = consolidate(folder, units, ordered, recipe, GENERATOR_VERSION)
+    store = consolidate(folder, units, ordered, recipe, recipe["generator_version"])
     failed = sorted({u.object_id for u, s in zip(units, ordered, strict=True) if s.error})
     optimised = sum(s.meta.get("num_optimised", 0) for s in ordered)
     opt_success = sum(s.meta.get("num_success_optimised", 0) for s in ordered)
