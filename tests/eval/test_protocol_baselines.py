@@ -117,15 +117,19 @@ def test_nn_without_a_dataset_names_data(store, monkeypatch):
         get_method("nn").candidates(MethodContext(mesh), U_OBJ, 10, 0)
 
 
-def test_grasp_set_is_sorted_by_energy_and_made_once(menagerie_root):
-    from dexnoma.baselines.grasp import GraspBaselineConfig, grasp_set
+def test_grasp_set_puts_predicted_holds_first_then_energy_and_is_made_once(menagerie_root):
+    from dexnoma.baselines.grasp import GraspBaselineConfig, grasp_set, squeeze_scores
 
     mesh = trimesh.creation.box((0.06, 0.06, 0.06))
     mesh.apply_translation([0.0, 0.0, 0.03])
     ctx = MethodContext(mesh)
-    config = GraspBaselineConfig(batch=4, iterations=5, sdf_resolution=32)
+    config = GraspBaselineConfig(batch=6, iterations=5, sdf_resolution=32)
     poses, energy = grasp_set(ctx, config)
-    assert poses.shape == (4, 25) and np.all(np.diff(energy) >= 0)
+    assert poses.shape == (6, 25)
+    hold = squeeze_scores(ctx, poses)["predicted_hold"]
+    assert not np.any(~hold[:-1] & hold[1:])  # every predicted hold before the others
+    for group in (hold, ~hold):
+        assert np.all(np.diff(energy[group]) >= 0)
     again, _ = grasp_set(ctx, config)
     assert again is poses  # cached: the same set for every direction
 
@@ -143,6 +147,18 @@ def test_grasp_quality_order_puts_a_pinch_first_and_a_penetrating_copy_last(alle
     poses = np.stack([inside, away, good])
     order = grasp_quality_order(allegro, poses, sphere_sdf)
     assert order.tolist() == [2, 1, 0]
+    # the squeeze scores come before Q1, never before the penetration bound
+    far = good.copy()
+    far[2] += 0.3  # 30 cm above: no penetration, no contact
+    poses = np.stack([inside, far, good])
+    hold = np.array([True, True, False])
+    force = np.array([80.0, 40.0, 0.0])
+    squeeze = {"predicted_hold": hold, "squeeze_force": force}
+    assert grasp_quality_order(allegro, poses, sphere_sdf, squeeze=squeeze).tolist() == [1, 2, 0]
+    squeeze = {"predicted_hold": np.zeros(3, bool), "squeeze_force": np.array([0, 5.0, 1.0])}
+    assert grasp_quality_order(allegro, poses, sphere_sdf, squeeze=squeeze).tolist() == [1, 2, 0]
+    squeeze = {"predicted_hold": np.zeros(3, bool), "squeeze_force": np.zeros(3)}
+    assert grasp_quality_order(allegro, poses, sphere_sdf, squeeze=squeeze).tolist() == [2, 1, 0]
 
 
 def test_learned_grasp_samples_a_grasp_model_and_a_missing_one_is_an_error(tmp_path):

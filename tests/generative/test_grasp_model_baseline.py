@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from dexnoma.baselines.grasp import grasp_quality_order
+from dexnoma.baselines.grasp import grasp_quality_order, squeeze_scores
 from dexnoma.baselines.methods import MethodContext, get_method
 
 
@@ -19,5 +19,6 @@ def test_grasp_samples_ignore_the_push_and_come_best_first(tiny_run, menagerie_r
     assert a.shape == (6, 25) and np.isfinite(a).all()
     assert np.array_equal(a, b)  # a grasp does not depend on the push direction
     assert not np.array_equal(a, grasp.candidates(ctx, np.array([1.0, 0.0, 0.0]), 6, 1))
-    order = grasp_quality_order(ctx.hand(), a, ctx.cache["grasp_sdf"])
+    squeeze = squeeze_scores(ctx, a)
+    order = grasp_quality_order(ctx.hand(), a, ctx.cache["grasp_sdf"], squeeze=squeeze)
     assert order.tolist() == list(range(6))  # already in the analytic order

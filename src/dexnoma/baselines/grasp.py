@@ -6,10 +6,12 @@
 ``grasp`` (the default baseline): the output of the grasp task of the synthesis stage
 (``SynthesisConfig(task="grasp")``: DexGraspNet's weights, no E_dir and no E_arm, one
 contact per fingertip, a clearance that opens the penetrating finger), kept cheap: a batch
-of ``GraspBaselineConfig.batch`` poses optimised for ``iterations`` steps on a coarse SDF,
-sorted by energy (lowest first), unfiltered. The set is made once per object and reused
-for every direction (``u_obj``, ``n`` and ``seed`` are ignored); the job executes the first
-feasible one (rank mode ``"first"``).
+of ``GraspBaselineConfig.batch`` poses optimised for ``iterations`` steps on a coarse SDF.
+Those the squeeze filter predicts to hold (``synthesis/grasp_filter.py``: a balanced
+squeeze of ≥ 30 N within the servos' torques, joints within limits; geometry only, no
+roll-out) come first, each group by energy (lowest first). The set is made once per
+object and reused for every direction (``u_obj``, ``n`` and ``seed`` are ignored); the job
+executes the first feasible one (rank mode ``"first"``).
 
 ``grasp-model`` (the paper's kind of baseline): ``n`` samples (200, the budget of every
 sampled method) of a **grasp model**, the same diffusion code trained on validated grasps
@@ -17,10 +19,12 @@ sampled method) of a **grasp model**, the same diffusion code trained on validat
 ``docs/generative.md`` "A grasp model"), conditioned on the object's BPS only (no
 direction). The paper picks "the best actions from its output" without saying by what;
 here the order is **analytic grasp quality, no roll-out**: samples whose hand–object
-penetration (SDF, the eval's metric) is at most 2 mm first, then by Q1 (link contacts,
-8-edge pyramids, μ = 0.3 as DexGraspBench), then by penetration; the job executes the
-first feasible one. No grasp model is shipped yet: the first one, trained on 853 grasps,
-does not generalise (``docs/generative.md``).
+penetration (SDF, the eval's metric) is at most 2 mm first; among them those the squeeze
+filter predicts to hold, then by the planned squeeze force (the filter's predictor of
+DexGraspBench's test, ``docs/sim.md``), then by Q1 (link contacts, 8-edge pyramids,
+μ = 0.3 as DexGraspBench), then by penetration; the job executes the first feasible
+one. No grasp model is shipped yet: the first one, trained on 853 grasps, does not
+generalise (``docs/generative.md``).
 """
 
 from __future__ import annotations
@@ -44,16 +48,15 @@ _KEY = "grasp_set"
 
 
 def grasp_set(ctx, config: GraspBaselineConfig = GraspBaselineConfig()):
-    """Synthesise (once per context) and return ``(poses (B, 25), energy (B,))``, sorted by
-    energy ascending."""
+    """Synthesise (once per context) and return ``(poses (B, 25), energy (B,))``: the
+    grasps predicted to hold first, each group by energy ascending."""
     cached = ctx.cache.get(_KEY)
     if cached is not None and cached[0] == config:
         return cached[1], cached[2]
-    from dexnoma.objects.decompose import convex_decomposition
     from dexnoma.synthesis.optimizer import OptimizerConfig
     from dexnoma.synthesis.run import SynthesisConfig, synthesize
 
-    parts = list(convex_decomposition(ctx.mesh).parts)
+    parts = ctx.convex_parts()
     result = synthesize(
         ctx.mesh,
         SynthesisConfig(
@@ -69,12 +72,20 @@ def grasp_set(ctx, config: GraspBaselineConfig = GraspBaselineConfig()):
         collision_parts=parts,
     )
     energy = np.asarray(result.energy, dtype=np.float64)
-    finite = np.isfinite(energy)
-    order = np.argsort(np.where(finite, energy, np.inf), kind="stable")
-    poses = np.asarray(result.poses, dtype=np.float64)[order]
-    energy = energy[order]
+    poses = np.asarray(result.poses, dtype=np.float64)
+    hold = squeeze_scores(ctx, poses)["predicted_hold"]
+    order = np.lexsort((np.where(np.isfinite(energy), energy, np.inf), ~hold))
+    poses, energy = poses[order], energy[order]
     ctx.cache[_KEY] = (config, poses, energy)
     return poses, energy
+
+
+def squeeze_scores(ctx, poses: np.ndarray) -> dict[str, np.ndarray]:
+    """The squeeze filter's scores of ``poses (B, 25)`` (object frame) on the context's
+    object (``synthesis.grasp_filter.grasp_scores``)."""
+    from dexnoma.synthesis.grasp_filter import grasp_scores
+
+    return grasp_scores(ctx.mesh, ctx.convex_parts(), poses, hand=ctx.hand_name)
 
 
 def grasp_candidates(ctx, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
@@ -91,15 +102,26 @@ class GraspQualityConfig:
     sdf_resolution: int = 64
 
 
-def grasp_quality_order(hand, poses: np.ndarray, sdf, config=GraspQualityConfig()) -> np.ndarray:
+def grasp_quality_order(
+    hand,
+    poses: np.ndarray,
+    sdf,
+    config: GraspQualityConfig = GraspQualityConfig(),
+    squeeze: dict[str, np.ndarray] | None = None,
+) -> np.ndarray:
     """Indices ``(B,)`` of ``poses (B, 25)`` (object frame), best first: penetration at most
-    ``max_penetration`` first, then Q1 descending, then penetration ascending."""
+    ``max_penetration`` first; then, given the squeeze filter's ``squeeze`` scores
+    (``squeeze_scores``), those predicted to hold, then the planned force descending; then
+    Q1 descending, then penetration ascending."""
     from dexnoma.eval.penetration import penetration_depth
     from dexnoma.eval.wrench import Q1Config, hand_q1
 
     depth = penetration_depth(hand, poses, sdf).max_depth
     q1 = hand_q1(hand, poses, sdf, Q1Config(mu=config.mu))
-    return np.lexsort((depth, -q1, depth > config.max_penetration))
+    keys = [depth, -q1]
+    if squeeze is not None:
+        keys += [-squeeze["squeeze_force"], ~squeeze["predicted_hold"]]
+    return np.lexsort((*keys, depth > config.max_penetration))
 
 
 def learned_grasp_candidates(ctx, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
@@ -120,4 +142,5 @@ def learned_grasp_candidates(ctx, u_obj: np.ndarray, n: int, seed: int) -> np.nd
     if "grasp_sdf" not in ctx.cache:
         ctx.cache["grasp_sdf"] = ObjectSDF.from_mesh(ctx.mesh, resolution=config.sdf_resolution)
     poses = np.asarray(poses, dtype=np.float64)
-    return poses[grasp_quality_order(ctx.hand(), poses, ctx.cache["grasp_sdf"], config)]
+    squeeze = squeeze_scores(ctx, poses)
+    return poses[grasp_quality_order(ctx.hand(), poses, ctx.cache["grasp_sdf"], config, squeeze)]

@@ -17,10 +17,11 @@
 - ``fixed``: the flat "spatula" pose behind the object (one candidate);
 - ``nn``: the successful poses of the training unit with the closest BPS, a random
   feasible one (``baselines/nearest.py``; needs a dataset: ``nearest.attach_dataset``);
-- ``grasp``: grasps of the synthesis grasp task sorted by energy, the first feasible one;
-  ``grasp-model``: ``n`` samples of a grasp model (``--grasp-model``), ordered by analytic
-  grasp quality (no roll-out), the first feasible one (``baselines/grasp.py``; neither is
-  conditioned on the push direction).
+- ``grasp``: grasps of the synthesis grasp task, those the squeeze filter predicts to hold
+  first, each group by energy, the first feasible one; ``grasp-model``: ``n`` samples of a
+  grasp model (``--grasp-model``), ordered by analytic grasp quality and the squeeze plan
+  (no roll-out), the first feasible one (``baselines/grasp.py``; neither is conditioned on
+  the push direction).
 """
 
 from __future__ import annotations
@@ -73,17 +74,20 @@ class MethodContext:
             self.cache["hand"] = load_hand(self.hand_name)
         return self.cache["hand"]
 
+    def convex_parts(self) -> list:
+        """``parts``, or the convex decomposition of ``mesh`` (made on first use)."""
+        if self.parts is None:
+            from dexnoma.objects.decompose import convex_decomposition
+
+            self.parts = list(convex_decomposition(self.mesh).parts)
+        return self.parts
+
     def clearance_geometry(self):
         """The clearance step's object geometry (built on first use)."""
         if "clearance_geometry" not in self.cache:
             from dexnoma.generative.clearance import clearance_geometry
 
-            parts = self.parts
-            if parts is None:
-                from dexnoma.objects.decompose import convex_decomposition
-
-                parts = list(convex_decomposition(self.mesh).parts)
-            self.cache["clearance_geometry"] = clearance_geometry(self.mesh, parts)
+            self.cache["clearance_geometry"] = clearance_geometry(self.mesh, self.convex_parts())
         return self.cache["clearance_geometry"]
 
     def model(self):
@@ -193,7 +197,10 @@ METHODS: dict[str, Method] = {
         "nn", nn_candidates, "random", "poses of the nearest training object (BPS), random feasible"
     ),
     "grasp": Method(
-        "grasp", grasp_candidates, "first", "synthesised grasps by energy, the best feasible"
+        "grasp",
+        grasp_candidates,
+        "first",
+        "synthesised grasps, predicted to hold first, by energy, the best feasible",
     ),
     "grasp-model": Method(
         "grasp-model",

@@ -69,16 +69,23 @@ def provenance(name: str, config, ctx) -> dict:
         }
     if name == "grasp-model":
         from dexnoma.baselines.grasp import GraspQualityConfig
+        from dexnoma.synthesis.grasp_filter import GraspFilterConfig
 
         return {
             "grasp_model": config.grasp_model or "shipped",
             "steps": config.steps,
             "order": asdict(GraspQualityConfig()),
+            "squeeze_filter": asdict(GraspFilterConfig()),
         }
     if name == "grasp":
         from dexnoma.baselines.grasp import GraspBaselineConfig
+        from dexnoma.synthesis.grasp_filter import GraspFilterConfig
 
-        return {"grasp": asdict(GraspBaselineConfig()), "grasp_filtered": False}
+        return {
+            "grasp": asdict(GraspBaselineConfig()),
+            "order": "predicted to hold by the squeeze filter first, then energy",
+            "squeeze_filter": asdict(GraspFilterConfig()),
+        }
     return {}
 
 

@@ -327,8 +327,9 @@ def intro_lines(result) -> list[str]:
         f"Candidate budget: {c.n} per cell for every sampled method (dexnoma rows and "
         f"noranking: {c.n} model samples; nn: {c.n} poses of the nearest training units; "
         f"grasp-model: {c.n} samples of the grasp model, ordered by analytic grasp "
-        "quality, no roll-out); fixed constructs 1 pose; grasp: the synthesised grasp set, "
-        "unfiltered (not validated as grasps).",
+        "quality and the squeeze plan, no roll-out); fixed constructs 1 pose; grasp: the "
+        "synthesised grasp set, those the squeeze filter predicts to hold first (not "
+        "validated as grasps).",
         f"Ranking score of dexnoma and dexnoma-robust: {c.rank} "
         f"({'α·L_goal + β·L_coll + γ·L_dir' if c.rank == 'eq3' else 'Eq. 3 + δ·L_fail'}); "
         f"dexnoma-eq3: the paper's Eq. 3; dexnoma-robust: terms averaged over "
