@@ -5,7 +5,8 @@
 
 For each object: ``--n`` samples of the grasp model (default: the shipped one,
 ``resources/model_grasp``; the ``grasp`` baseline of ``dexnoma eval``), put in the analytic
-order of that baseline (``baselines/grasp.py``: penetration ≤ 2 mm first, then Q1), and
+order of that baseline (``baselines/grasp.py``: penetration ≤ 2 mm first, then the squeeze
+filter's prediction and planned force, then Q1), and
 validated with the grasp test ``--protocol`` (MuJoCo, one thread). One JSON row per object:
 the pass rate of all samples, of the first ``--top`` in the order, whether the first passes
 (what the baseline would execute on a floating hand), the mean penetration and the mean Q1

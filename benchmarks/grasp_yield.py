@@ -96,7 +96,7 @@ def main() -> None:
             saved = {"poses": poses, "energy": energy, "fc": result.terms["fc"]}
         t_syn = time.perf_counter() - t0
         t2 = time.perf_counter()
-        scores = grasp_scores(mesh, parts, poses)
+        scores = grasp_scores(mesh, parts, poses, dgb=dgb_config)
         t_filter = time.perf_counter() - t2
         keep = scores["predicted_hold"]
         saved.update(scores)
@@ -133,7 +133,7 @@ def main() -> None:
                 if (ok & keep).any()
                 else None,
                 "filter_s": round(t_filter, 1),
-                "synth_s": round(t_syn, 1),
+                "synth_s": None if args.load else round(t_syn, 1),
                 "validate_s": round(time.perf_counter() - t1, 1),
             }
             print(json.dumps(row), flush=True)

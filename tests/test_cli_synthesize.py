@@ -55,8 +55,18 @@ def test_synthesize_writes_a_pose_file(menagerie_root, box_path, tmp_path, capsy
 
 
 def test_grasps_carry_the_squeeze_filter_scores_and_the_filter_keeps_the_predicted(
-    menagerie_root, box_path, tmp_path, capsys
+    menagerie_root, box_path, tmp_path, capsys, monkeypatch
 ):
+    from dexnoma.synthesis import grasp_filter
+
+    real = grasp_filter.grasp_scores
+
+    def alternating(*a, **k):  # 40 steps give no holding grasp: predict every other one
+        scores = real(*a, **k)
+        scores["predicted_hold"] = np.arange(len(scores["predicted_hold"])) % 2 == 0
+        return scores
+
+    monkeypatch.setattr(grasp_filter, "grasp_scores", alternating)
     args = ["synthesize", str(box_path), "--task", "grasp", "--n", "6", "--iters", "40"]
     rc = main([*args, "--out", str(tmp_path / "all.npz"), "--json"])
     assert rc == 0
@@ -70,6 +80,7 @@ def test_grasps_carry_the_squeeze_filter_scores_and_the_filter_keeps_the_predict
     assert rc == 0
     kept = load_poses(tmp_path / "kept.npz")
     want = labels["predicted_hold"]
+    assert want.any() and not want.all()
     assert len(kept.poses) == int(want.sum())  # same seed: the same grasps, filtered
     assert np.allclose(kept.labels["squeeze_force"], labels["squeeze_force"][want])
     assert kept.labels["predicted_hold"].all()

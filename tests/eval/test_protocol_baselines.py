@@ -117,20 +117,31 @@ def test_nn_without_a_dataset_names_data(store, monkeypatch):
         get_method("nn").candidates(MethodContext(mesh), U_OBJ, 10, 0)
 
 
-def test_grasp_set_puts_predicted_holds_first_then_energy_and_is_made_once(menagerie_root):
-    from dexnoma.baselines.grasp import GraspBaselineConfig, grasp_set, squeeze_scores
+def test_grasp_set_puts_predicted_holds_first_then_energy_and_is_made_once(
+    menagerie_root, monkeypatch
+):
+    from dexnoma.baselines import grasp
 
+    real, seen = grasp.squeeze_scores, {}
+
+    def alternating(ctx, poses):  # 5 steps give no holding grasp: predict every other one
+        scores = real(ctx, poses)
+        scores["predicted_hold"] = np.arange(len(poses)) % 2 == 1
+        seen["poses"], seen["hold"] = poses.copy(), scores["predicted_hold"]
+        return scores
+
+    monkeypatch.setattr(grasp, "squeeze_scores", alternating)
     mesh = trimesh.creation.box((0.06, 0.06, 0.06))
     mesh.apply_translation([0.0, 0.0, 0.03])
     ctx = MethodContext(mesh)
-    config = GraspBaselineConfig(batch=6, iterations=5, sdf_resolution=32)
-    poses, energy = grasp_set(ctx, config)
+    config = grasp.GraspBaselineConfig(batch=6, iterations=5, sdf_resolution=32)
+    poses, energy = grasp.grasp_set(ctx, config)
     assert poses.shape == (6, 25)
-    hold = squeeze_scores(ctx, poses)["predicted_hold"]
-    assert not np.any(~hold[:-1] & hold[1:])  # every predicted hold before the others
+    hold = np.array([any((p == q).all() for q in seen["poses"][seen["hold"]]) for p in poses])
+    assert hold.tolist() == [True] * 3 + [False] * 3  # every predicted hold first
     for group in (hold, ~hold):
         assert np.all(np.diff(energy[group]) >= 0)
-    again, _ = grasp_set(ctx, config)
+    again, _ = grasp.grasp_set(ctx, config)
     assert again is poses  # cached: the same set for every direction
 
 

@@ -136,3 +136,20 @@ def test_grasp_filter_keeps_the_pinch_and_drops_open_and_out_of_range_grasps(pin
     assert scores["joint_violation"][0] == 0.0
     with pytest.raises(ConfigError, match="values"):
         grasp_scores(box, [box], pose[None, :20])
+
+
+def test_a_non_finite_grasp_has_no_plan_and_the_plan_follows_the_tests_servos(pinch):
+    from dexnoma.sim.dexgraspbench import DexGraspBenchConfig
+
+    box, pose, _ = pinch
+    broken = pose.copy()
+    broken[12] = np.nan  # MuJoCo would crash on it: it never reaches the plan
+    scores = grasp_scores(box, [box], np.stack([broken, pose]))
+    assert scores["predicted_hold"].tolist() == [False, True]
+    assert scores["squeeze_force"][0] == 0.0 and scores["joint_violation"][0] == np.inf
+    scene = build_dgb_scene(box, [box])
+    with pytest.raises(ConfigError, match="finite"):
+        plan_squeeze(scene, scene.make_data(), broken)
+    # stiffer servos sustain more force within the same joint budget
+    stiff = grasp_scores(box, [box], pose[None], dgb=DexGraspBenchConfig(finger_kp=10.0))
+    assert stiff["squeeze_force"][0] > 1.5 * scores["squeeze_force"][1]

@@ -146,6 +146,17 @@ def test_force_closure_with_friction_matches_a_general_solver():
         assert ours[b].item() == pytest.approx(best.fun, rel=1e-4, abs=1e-8)
 
 
+def test_force_closure_with_friction_converges_at_the_default_iterations():
+    """With torque arms in object radii (how E_fc uses friction) 60 steps suffice."""
+    gen = torch.Generator().manual_seed(0)
+    x = torch.randn(20, 4, 3, dtype=f64, generator=gen) * 0.05
+    n = torch.nn.functional.normalize(torch.randn(20, 4, 3, dtype=f64, generator=gen), dim=-1)
+    c = torch.zeros(3, dtype=f64)
+    converged = terms.force_closure(x, n, c, length=0.05, friction=0.5, iterations=5000)
+    default = terms.force_closure(x, n, c, length=0.05, friction=0.5)
+    assert torch.allclose(default, converged, rtol=1e-4)
+
+
 def test_force_closure_with_friction_gradient_is_the_envelope():
     """The gradient at the inner optimum equals finite differences of the re-solved E."""
     gen = torch.Generator().manual_seed(1)

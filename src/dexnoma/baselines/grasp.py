@@ -89,7 +89,8 @@ def squeeze_scores(ctx, poses: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def grasp_candidates(ctx, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
-    """The synthesised grasp set ``(B, 25)``, best (lowest energy) first (module doc)."""
+    """The synthesised grasp set ``(B, 25)``: predicted to hold first, then by energy
+    (module doc)."""
     return grasp_set(ctx)[0]
 
 
@@ -111,8 +112,9 @@ def grasp_quality_order(
 ) -> np.ndarray:
     """Indices ``(B,)`` of ``poses (B, 25)`` (object frame), best first: penetration at most
     ``max_penetration`` first; then, given the squeeze filter's ``squeeze`` scores
-    (``squeeze_scores``), those predicted to hold, then the planned force descending; then
-    Q1 descending, then penetration ascending."""
+    (``squeeze_scores``), those predicted to hold, then the planned force descending (a
+    continuous value, so Q1 then orders only the grasps without a plan); then Q1
+    descending, then penetration ascending."""
     from dexnoma.eval.penetration import penetration_depth
     from dexnoma.eval.wrench import Q1Config, hand_q1
 

@@ -104,12 +104,13 @@ def canonical_object(path: str, scale: float, direction_angle: float):
     return mesh, [p.copy().apply_transform(T) for p in parts]
 
 
-def _squeeze_labels(mesh, parts, poses: np.ndarray, hand: str) -> dict[str, np.ndarray]:
+def _squeeze_labels(mesh, parts, poses: np.ndarray, hand: str, vcfg) -> dict[str, np.ndarray]:
     """The grasp filter's scores of every grasp (``synthesis/grasp_filter.py``; geometry
-    only, so a model or a selection may use them without reading the test's outcome)."""
+    only, so a model or a selection may use them without reading the test's outcome), in
+    the DexGraspBench scene of the recipe's validation settings ``vcfg``."""
     from dexnoma.synthesis.grasp_filter import grasp_scores
 
-    scores = grasp_scores(mesh, parts, poses, hand=hand)
+    scores = grasp_scores(mesh, parts, poses, hand=hand, dgb=vcfg.dexgraspbench)
     return {
         name: values.astype(np.float32) if values.dtype.kind == "f" else values
         for name, values in scores.items()
@@ -201,7 +202,7 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
         for name in sorted(k for k in labels if k.startswith("dgb_")):
             values = np.asarray(labels[name])
             arrays[name] = values.astype(np.float32) if values.dtype.kind == "f" else values
-        arrays.update(_squeeze_labels(mesh, parts, report.poses, config.hand))
+        arrays.update(_squeeze_labels(mesh, parts, report.poses, config.hand, vcfg))
     for name, values in syn.terms.items():
         arrays[f"energy_{name}"] = values[origin].astype(np.float32)
     summary = report.summary()

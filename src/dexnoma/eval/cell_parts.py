@@ -80,9 +80,11 @@ def provenance(name: str, config, ctx) -> dict:
     if name == "grasp":
         from dexnoma.baselines.grasp import GraspBaselineConfig
         from dexnoma.synthesis.grasp_filter import GraspFilterConfig
+        from dexnoma.synthesis.run import SynthesisConfig
 
         return {
             "grasp": asdict(GraspBaselineConfig()),
+            "fc_form": SynthesisConfig(task="grasp").resolved_energy().fc_form,
             "order": "predicted to hold by the squeeze filter first, then energy",
             "squeeze_filter": asdict(GraspFilterConfig()),
         }

@@ -51,7 +51,8 @@ class SqueezeConfig:
     objective: ``"total"`` (the largest total normal force of the finger contacts) or
         ``"min_finger"`` (the largest smallest per-finger normal force over the fingers
         in contact, ties broken by the total).
-    min_force: a plan pushing less than this in total (N) is no plan (``None``).
+    min_force: a plan pushing less than this in total (N) is no plan (``None``); only that
+        (the grasp filter's threshold on the same force is ``GraspFilterConfig``'s).
     """
 
     kp: float = 5.0
@@ -67,6 +68,8 @@ class SqueezeConfig:
             raise ConfigError("kp, friction and max_joint_step must be positive")
         if self.edges < 3:
             raise ConfigError(f"edges must be >= 3, got {self.edges}")
+        if self.contact_distance <= 0 or self.min_force < 0:
+            raise ConfigError("contact_distance must be positive and min_force >= 0")
         if self.objective not in ("total", "min_finger"):
             raise ConfigError(f"objective must be 'total' or 'min_finger', got {self.objective!r}")
 
@@ -104,12 +107,20 @@ def _pyramid(normal: np.ndarray, mu: float, edges: int) -> np.ndarray:
 def plan_squeeze(
     scene: Scene, data: mujoco.MjData, pose: np.ndarray, config: SqueezeConfig | None = None
 ) -> SqueezePlan | None:
-    """The squeeze plan of grasp ``pose (D,)`` (module docstring), ``None`` without one
-    (fewer than two contacts, no balanced forces, or less than ``min_force``). Leaves
-    ``data`` at ``pose``. Changes the object's margins for a moment: one scene per thread."""
+    """The squeeze plan of grasp ``pose (D,)`` (module docstring), ``None`` without one:
+    fewer than two contacts, none on a finger (palm only), no balanced forces, an
+    unbounded programme (forces that need no joint torque, e.g. along a straight finger,
+    opposing each other), or less than ``min_force``. Leaves ``data`` at ``pose``. Changes
+    the object's margins for a moment: one scene per thread.
+
+    What it bounds is the force the servos can *sustain* within ``max_joint_step``: a
+    contact force that needs no joint torque costs nothing, so near a singular finger the
+    planned force can exceed what the squeeze would press with."""
     config = SqueezeConfig() if config is None else config
     config.validate()
     pose = np.asarray(pose, dtype=np.float64)
+    if pose.ndim != 1 or not np.isfinite(pose).all():
+        raise ConfigError("plan_squeeze needs one finite pose (D,)")
     m = scene.model
     scene.reset(data, pose)
     contacts, _ = scene_contacts(scene, data, margin=config.contact_distance)

@@ -15,7 +15,7 @@ filter"): it keeps 16 %, and 59 % of those pass DexGraspBench's test against 15 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 import trimesh
@@ -31,7 +31,7 @@ class GraspFilterConfig:
     """Attributes:
     min_squeeze_force: the least planned total normal force (N) of a kept grasp.
     max_joint_violation: the most a kept grasp's joints may be outside their limits (rad).
-    squeeze: the plan's settings (its ``kp`` is DexGraspBench's servo stiffness).
+    squeeze: the plan's settings (``grasp_scores`` sets its ``kp`` to the test's servos').
     """
 
     min_squeeze_force: float = 30.0
@@ -53,6 +53,7 @@ def grasp_scores(
     poses: np.ndarray,
     hand: str = "allegro",
     config: GraspFilterConfig | None = None,
+    dgb: DexGraspBenchConfig | None = None,
 ) -> dict[str, np.ndarray]:
     """Per grasp of ``poses (n, D)`` (object frame, ``parts`` the object's convex parts):
 
@@ -60,13 +61,19 @@ def grasp_scores(
     - ``squeeze_min_finger_force (n,)``: the weakest finger in contact's share (N), 0 without;
     - ``joint_violation (n,)``: the largest distance of a joint outside its limits (rad);
     - ``predicted_hold (n,)`` bool: both within the config's bounds.
+
+    ``dgb``: the DexGraspBench settings of the test the scores predict (default its own);
+    the plan's servo stiffness is theirs (``finger_kp``). A pose with a non-finite value
+    has no plan (and an infinite joint violation).
     """
     config = GraspFilterConfig() if config is None else config
     config.validate()
+    dgb = DexGraspBenchConfig() if dgb is None else dgb
+    squeeze = replace(config.squeeze, kp=dgb.finger_kp)
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 2:
         raise ConfigError(f"poses must be (n, D), got shape {poses.shape}")
-    scene = build_dgb_scene(mesh, parts, DexGraspBenchConfig(), hand=hand)
+    scene = build_dgb_scene(mesh, parts, dgb, hand=hand)
     if poses.shape[1] != 9 + len(scene.finger_qpos):
         raise ConfigError(
             f"poses have {poses.shape[1]} values; the {hand} hand's are "
@@ -76,11 +83,13 @@ def grasp_scores(
     lo, hi = scene.model.jnt_range[_finger_joints(scene)].T
     force = np.zeros(len(poses))
     weakest = np.zeros(len(poses))
-    for i, pose in enumerate(poses):
-        plan = plan_squeeze(scene, data, pose, config.squeeze)
+    finite = np.isfinite(poses).all(axis=1)
+    for i in np.flatnonzero(finite):
+        plan = plan_squeeze(scene, data, poses[i], squeeze)
         if plan is not None:
             force[i], weakest[i] = plan.normal_force, plan.min_finger_force
     violation = np.maximum(0.0, np.maximum(lo - poses[:, 9:], poses[:, 9:] - hi).max(axis=1))
+    violation[~finite] = np.inf
     return {
         "squeeze_force": force,
         "squeeze_min_finger_force": weakest,

@@ -68,7 +68,8 @@ def force_closure(
 
     with torch.no_grad():
         k = n.shape[1]
-        lip = 2 * friction**2 * k * (1 + r.detach().square().sum(-1).amax(-1))  # (B,)
+        # ‖Σ f_i‖² + ‖Σ r_i × f_i‖² ≤ (k + Σ ‖r_i‖²) Σ ‖f_i‖²: the gradient's Lipschitz bound
+        lip = 2 * friction**2 * (k + r.detach().square().sum((-1, -2)))  # (B,)
         step = (1.0 / lip)[:, None, None]
         ab = torch.zeros(*n.shape[:2], 2, dtype=n.dtype, device=n.device)
         y, t_prev = ab, 1.0
