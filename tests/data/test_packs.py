@@ -103,6 +103,34 @@ def test_pack_manifest_checksums_counts_and_sizes(reference, tmp_path):
     assert read_manifest(packs)["packs"][2]["unit_ids"] == [UNIT_IDS[3]]
 
 
+def test_grasp_labels_travel_in_packs(reference, tmp_path):
+    ref, _ = reference
+    ds = _partial(ref, tmp_path / "ds", UNIT_IDS[:2])
+    want = {}
+    for k, uid in enumerate(UNIT_IDS[:2]):
+        path = shard_path(ds / "shards", uid)
+        shard = read_shard(path)
+        n = len(shard.arrays["pose"])
+        labels = {
+            "squeeze_force": np.linspace(0.0, 61.7, n).astype(np.float32) + k,
+            "predicted_hold": np.arange(n) % 3 == k,
+        }
+        write_shard(path, Shard({**shard.arrays, **labels}, shard.meta))
+        want[uid] = labels
+    packs = tmp_path / "packs"
+    pack_units(ds, packs)
+    z = read_pack(packs, read_manifest(packs)["packs"][0])
+    assert z["label_squeeze_force"].dtype == np.float16 and z["label_predicted_hold"].dtype == bool
+    assert not any(c.startswith(("squeeze_force:", "predicted_hold:")) for c in z["metric_columns"])
+    back = packed_shards(packs, _recipe(ref))
+    for uid, labels in want.items():
+        got = back[uid].arrays
+        assert np.array_equal(got["predicted_hold"], labels["predicted_hold"])
+        assert np.array_equal(
+            got["squeeze_force"], labels["squeeze_force"].astype(np.float16).astype(np.float32)
+        )
+
+
 def test_corrupted_pack_is_refused(reference, tmp_path):
     ref, _ = reference
     packs = tmp_path / "packs"

@@ -14,6 +14,9 @@ units (or about 15 MB) in the runner's unit order:
 - per pose ``(N,)``: ``pose`` ``(N, 25)`` float16 (direction-canonical frame), ``unit``
   (int32 row within the pack), ``success``, ``augmented`` (bool), ``source_index``
   (int16), ``reason`` (uint8 code into ``reason_names``), ``energy`` (float16);
+- ``label_<name>`` ``(N,)``: the grasp labels a model or a selection may use, kept when
+  every unit of the pack has them (``LABEL_COLUMNS``: the squeeze filter's scores and
+  DexGraspBench's penetration and Q1; float16 or bool);
 - ``metric_columns``: ``"name:dtype"`` of the shard columns packs leave out (simulation
   metrics, energy terms); read back they are NaN (float), False (bool) or −1 (int).
 
@@ -47,6 +50,14 @@ UNITS_PER_PACK = 200
 PACK_BYTES = 15_000_000  # estimated (float16 bytes) size at which a pack is closed
 _POSE_KEYS = ("pose", "success", "augmented", "source_index", "reason", "energy", "bps")
 _FILL = {"f": np.nan, "b": False, "i": -1, "u": 0, "U": ""}
+LABEL_COLUMNS = (
+    "squeeze_force",
+    "squeeze_min_finger_force",
+    "joint_violation",
+    "predicted_hold",
+    "dgb_ho_pene",
+    "dgb_q1",
+)
 
 
 def dataset_recipe(dataset_dir: str | os.PathLike) -> dict:
@@ -214,8 +225,14 @@ def pack_arrays(batch: Iterable[tuple[int, UnitSpec, Shard]]) -> dict[str, np.nd
             f"{len(reasons)} failure reasons do not fit uint8 codes; pack fewer units"
         )
     code = {r: i for i, r in enumerate(reasons)}
+    labels = [k for k in LABEL_COLUMNS if good and all(k in s.arrays for s in good)]
     columns = sorted(
-        {f"{k}:{v.dtype.str}" for s in good for k, v in s.arrays.items() if k not in _POSE_KEYS}
+        {
+            f"{k}:{v.dtype.str}"
+            for s in good
+            for k, v in s.arrays.items()
+            if k not in _POSE_KEYS and k not in labels
+        }
     )
 
     def per_pose(key: str, dtype) -> np.ndarray:
@@ -227,7 +244,12 @@ def pack_arrays(batch: Iterable[tuple[int, UnitSpec, Shard]]) -> dict[str, np.nd
 
     pose = per_pose("pose", np.float16).reshape(-1, 25)
     rows = [np.full(len(s.arrays.get("pose", ())), i, np.int32) for i, s in enumerate(shards)]
+    kept = {}
+    for k in labels:
+        kind = np.asarray(good[0].arrays[k]).dtype.kind
+        kept[f"label_{k}"] = per_pose(k, bool if kind == "b" else np.float16)
     return {
+        **kept,
         "unit_id": text(u.unit_id for _, u, _ in batch),
         "object_id": text(u.object_id for _, u, _ in batch),
         "path": text(u.path for _, u, _ in batch),
@@ -308,6 +330,10 @@ def unit_shards(z: dict[str, np.ndarray], columns: Iterable[str] = ()) -> list[S
         for col in cols:
             name, _, dtype = col.partition(":")
             arrays[name] = np.full(n, _FILL[np.dtype(dtype).kind], dtype=dtype)
+        for key in z:
+            if key.startswith("label_"):
+                values = z[key][sl]
+                arrays[key[6:]] = values.copy() if values.dtype == bool else values.astype("<f4")
         out.append(Shard(arrays, meta))
     return out
 
