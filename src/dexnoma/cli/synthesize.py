@@ -158,7 +158,7 @@ def run(args) -> int:
         "clearance_shift_median": float(np.median(result.clearance_shift)),
     }
     if args.task == "grasp":
-        summary["num_predicted_hold"] = int(labels["predicted_hold"].sum() if len(poses) else 0)
+        summary["num_predicted_hold"] = int(labels["predicted_hold"].sum())
     if args.task != "grasp":
         summary["palm_alignment_deg_median"] = float(
             np.median(palm_alignment_deg(hand, result.poses, u))
