@@ -21,6 +21,7 @@ from dexnoma.eval.protocol import (
     trial_placements,
 )
 from dexnoma.eval.report import cell_text, table_rows, write_report
+from dexnoma.generative import checkpoint
 
 TINY = [
     "--objects", "procedural:1:100", "--methods", "fixed,dexnoma,nn", "--directions", "1",
@@ -257,7 +258,7 @@ def test_trial_placements_are_seeded_and_bounded():
     assert np.abs(yaw).max() <= 5.0 and len({p.x for p in a}) == 50
 
 
-def test_bad_input_is_a_one_line_error(menagerie_root, tmp_path, capsys):
+def test_bad_input_is_a_one_line_error(menagerie_root, tmp_path, capsys, monkeypatch):
     assert main(["eval", "--objects", "procedural:1:100", "--methods", "magic",
                  "--out", str(tmp_path / "a")]) == 2  # fmt: skip
     assert "unknown method 'magic'" in capsys.readouterr().err
@@ -269,6 +270,8 @@ def test_bad_input_is_a_one_line_error(menagerie_root, tmp_path, capsys):
                str(tmp_path / "nodata"), "--out", str(tmp_path / "d")])  # fmt: skip
     err = capsys.readouterr().err
     assert rc == 2 and "not a dexnoma dataset" in err.strip().splitlines()[-1]
+    # a broken install (no shipped grasp model) names the fix
+    monkeypatch.setattr(checkpoint, "shipped_grasp_model_path", lambda: tmp_path / "gone")
     rc = main(["eval", "--objects", "procedural:1:100", "--methods", "grasp-model",
                "--out", str(tmp_path / "e")])  # fmt: skip
     err = capsys.readouterr().err

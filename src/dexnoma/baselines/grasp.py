@@ -3,7 +3,7 @@
     poses = grasp_candidates(ctx, u_obj, n, seed)          # synthesised, lowest energy first
     poses = learned_grasp_candidates(ctx, u_obj, n, seed)  # (n, 25) object frame, best first
 
-``grasp`` (the default baseline): the output of the grasp task of the synthesis stage
+``grasp``: the output of the grasp task of the synthesis stage
 (``SynthesisConfig(task="grasp")``: DexGraspNet's weights, no E_dir and no E_arm, one
 contact per fingertip, a clearance that opens the penetrating finger), kept cheap: a batch
 of ``GraspBaselineConfig.batch`` poses optimised for ``iterations`` steps on a coarse SDF.
@@ -13,18 +13,18 @@ roll-out) come first, each group by energy (lowest first). The set is made once 
 object and reused for every direction (``u_obj``, ``n`` and ``seed`` are ignored); the job
 executes the first feasible one (rank mode ``"first"``).
 
-``grasp-model`` (the paper's kind of baseline): ``n`` samples (200, the budget of every
-sampled method) of a **grasp model**, the same diffusion code trained on validated grasps
-(``dexnoma generate --task grasp --protocol dexgraspbench``, then ``dexnoma train``;
-``docs/generative.md`` "A grasp model"), conditioned on the object's BPS only (no
-direction). The paper picks "the best actions from its output" without saying by what;
-here the order is **analytic grasp quality, no roll-out**: samples whose hand–object
-penetration (SDF, the eval's metric) is at most 2 mm first; among them those the squeeze
-filter predicts to hold, then by the planned squeeze force (the filter's predictor of
-DexGraspBench's test, ``docs/sim.md``), then by Q1 (link contacts, 8-edge pyramids,
-μ = 0.3 as DexGraspBench), then by penetration; the job executes the first feasible
-one. No grasp model is shipped yet: the first one, trained on 853 grasps, does not
-generalise (``docs/generative.md``).
+``grasp-model`` (the paper's kind of baseline, ``dexnoma eval``'s default): ``n`` samples
+(200, the budget of every sampled method) of a **grasp model**, the same diffusion code
+trained on validated grasps (``dexnoma generate --task grasp --protocol dexgraspbench``,
+then ``dexnoma train``; ``docs/generative.md`` "A grasp model"), conditioned on the
+object's BPS only (no direction). The paper picks "the best actions from its output"
+without saying by what; here the order is **analytic grasp quality, no roll-out**: samples
+whose hand–object penetration (SDF, the eval's metric) is at most 2 mm first; among them
+those the squeeze filter predicts to hold, then by the planned squeeze force (the filter's
+predictor of DexGraspBench's test, ``docs/sim.md``), then by Q1 (link contacts, 8-edge
+pyramids, μ = 0.3 as DexGraspBench), then by penetration; the job executes the first
+feasible one. The shipped grasp model (``resources/model_grasp``) learned from 3,043
+validated grasps; about 2 % of its samples of unseen scans hold (``docs/generative.md``).
 """
 
 from __future__ import annotations

@@ -19,9 +19,9 @@
   feasible one (``baselines/nearest.py``; needs a dataset: ``nearest.attach_dataset``);
 - ``grasp``: grasps of the synthesis grasp task, those the squeeze filter predicts to hold
   first, each group by energy, the first feasible one; ``grasp-model``: ``n`` samples of a
-  grasp model (``--grasp-model``), ordered by analytic grasp quality and the squeeze plan
-  (no roll-out), the first feasible one (``baselines/grasp.py``; neither is conditioned on
-  the push direction).
+  grasp model (``--grasp-model``, default the shipped one), ordered by analytic grasp
+  quality and the squeeze plan (no roll-out), the first feasible one
+  (``baselines/grasp.py``; neither is conditioned on the push direction).
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ class MethodContext:
     loaded on first use (``cloud``, ``hand``, ``model``, ``grasp_model``, the ``nn``
     index, the grasp set); pre-fill it to share a loaded model or hand between the
     contexts of many objects. ``grasp_model_path``: the model of ``grasp-model`` (default:
-    ``resources/model_grasp``, which is not shipped yet). ``clearance``: move the models'
+    the shipped ``resources/model_grasp``). ``clearance``: move the models'
     samples (push and grasp) out of table and object as the datasets' poses were
     (``generative/clearance.py``), with the SDF of ``parts`` (default: the convex
     decomposition of ``mesh``).

@@ -1,4 +1,4 @@
-"""``dexnoma eval --objects DIR --methods dexnoma,nn,noranking,fixed,grasp --out REPORT``.
+"""``dexnoma eval --objects DIR --methods dexnoma,nn,noranking,fixed,grasp-model --out REPORT``.
 
 The paper's protocol (§IV, Table VI) on a folder of meshes or ``procedural:N[:SEED]``: K
 directions × T noisy trials of a 20 cm push per object and method; resumable (re-run the
@@ -16,6 +16,10 @@ from typing import Any
 
 from dexnoma.cli import print_json
 
+# eval.config.DEFAULT_METHODS, spelled here so that the parser stays import-light (a test
+# checks that the two agree)
+DEFAULT_METHODS = "dexnoma,nn,noranking,fixed,grasp-model"
+
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("eval", help="the paper's protocol: success tables and reports")
@@ -24,9 +28,9 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--methods",
-        default="dexnoma,nn,noranking,fixed,grasp",
+        default=DEFAULT_METHODS,
         help="comma-separated: dexnoma, dexnoma-eq3, dexnoma-robust, dexnoma-raw, nn, "
-        "noranking, fixed, grasp, grasp-model (default: dexnoma,nn,noranking,fixed,grasp)",
+        f"noranking, fixed, grasp, grasp-model (default: {DEFAULT_METHODS})",
     )
     p.add_argument(
         "--reality",
@@ -55,7 +59,7 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--grasp-model",
         default=None,
-        help="run folder or model file of the grasp-model baseline (none is shipped yet)",
+        help="run folder or model file of the grasp-model baseline (default: shipped)",
     )
     p.add_argument("--model", default=None, help="run folder or model file (default: shipped)")
     p.add_argument("--steps", type=int, default=10, help="DDIM steps (10)")

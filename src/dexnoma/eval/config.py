@@ -21,7 +21,7 @@ import numpy as np
 from dexnoma.errors import ConfigError
 from dexnoma.sim.reality import PhysicsDraw, RealityGap, draw_physics
 
-DEFAULT_METHODS = ("dexnoma", "nn", "noranking", "fixed", "grasp")
+DEFAULT_METHODS = ("dexnoma", "nn", "noranking", "fixed", "grasp-model")
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,7 @@ class ProtocolConfig:
     candidates sampled per cell by the model methods (and the cap of ``nn``); ``clearance``:
     the models' samples pass through the clearance step (``generative/clearance.py``);
     ``data``: the dataset ``nn`` retrieves from (default the shipped index);
-    ``grasp_model``: the model of the ``grasp-model`` baseline (none is shipped);
+    ``grasp_model``: the model of the ``grasp-model`` baseline (default: the shipped one);
     ``frames``: render the first trial of every feasible cell; ``metrics``: survey metrics
     of the chosen pose; ``reality``: the gap between the planning and the executing world
     (``dexnoma.sim.reality``); ``rank``: the score of ``dexnoma`` and ``dexnoma-robust``

@@ -159,8 +159,8 @@ def _preflight(config: ProtocolConfig, shared) -> tuple[list[str], dict[str, str
         shipped = shipped_grasp_model_path()
         if config.grasp_model is None and not (shipped / "model.safetensors").is_file():
             raise ConfigError(
-                "method grasp-model needs --grasp-model RUN: no grasp model is shipped "
-                "(docs/generative.md, 'A grasp model')"
+                "method grasp-model needs --grasp-model RUN: the shipped grasp model is "
+                f"missing from {shipped} (reinstall dexnoma)"
             )
         # a bad --grasp-model is an error (exit 2)
         shared.grasp_model = load_model(config.grasp_model or shipped)

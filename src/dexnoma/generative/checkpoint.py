@@ -48,8 +48,8 @@ def shipped_model_path() -> Path:
 
 
 def shipped_grasp_model_path() -> Path:
-    """Where a packaged grasp model would live (``dexnoma/resources/model_grasp/``; none is
-    shipped yet, ``docs/generative.md`` "A grasp model")."""
+    """Where the packaged grasp model lives (``dexnoma/resources/model_grasp/``, the
+    ``grasp-model`` baseline's; ``docs/generative.md`` "A grasp model")."""
     return Path(str(resources.files("dexnoma") / "resources" / "model_grasp"))
 
 
