@@ -219,6 +219,11 @@ def test_cli_grasp_dataset_and_bad_recipe_flags(menagerie_root, objects_dir, tmp
     assert recipe["validate"] == {"grasp_protocol": "dexgraspbench"}
     assert recipe["generator_version"] == "2"  # grasp recipes since E_fc in object radii
     assert read_table(out, "units")["error"][0] == ""
+    meta = read_shard(shard_path(out / "shards", str(units["unit_id"][0]))).meta
+    stages = meta["seconds_stages"]  # the squeeze labels are a stage of their own
+    assert set(stages) == {"load", "synthesis", "validation", "bps", "labels"}
+    assert min(stages.values()) >= 0 and stages["labels"] > 0
+    assert sum(stages.values()) == pytest.approx(meta["seconds"], abs=1e-6)
     for bad in (
         ["--task", "push", "--protocol", "dexgraspbench"],
         ["--weights", "dir200"],

@@ -171,6 +171,7 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
 
     cloud, _ = sample_surface(mesh, config.bps_cloud_points, seed=seed)
     bps = bps_encode(cloud)
+    t_bps = time.perf_counter()
     labels = report.labels()
     n_orig, n_all = len(syn.poses), len(report.poses)
     source = labels["source_index"]
@@ -206,18 +207,20 @@ def _run(unit: UnitSpec, config: GenerateConfig, meta: dict, t0: float) -> Shard
     for name, values in syn.terms.items():
         arrays[f"energy_{name}"] = values[origin].astype(np.float32)
     summary = report.summary()
+    t_end = time.perf_counter()
     meta.update(
         num_optimised=n_orig,
         num_poses=n_all,
         num_success=int(arrays["success"].sum()),
         num_success_optimised=summary["num_success"],
         num_augment_trials=summary["num_augment_trials"],
-        seconds=time.perf_counter() - t0,
+        seconds=t_end - t0,
         seconds_stages={
             "load": t_load - t0,
             "synthesis": t_syn - t_load,
             "validation": t_val - t_syn,
-            "bps": time.perf_counter() - t_val,
+            "bps": t_bps - t_val,
+            "labels": t_end - t_bps,  # the squeeze plan's, for grasps
         },
     )
     return Shard(arrays, meta)
