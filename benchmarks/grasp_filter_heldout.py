@@ -61,7 +61,10 @@ def _rate(ok: np.ndarray, kept: np.ndarray, obj: np.ndarray, rng) -> dict:
 
 
 def main() -> None:
+    from dataclasses import replace
+
     from dexnoma.data.store import read_table
+    from dexnoma.synthesis.grasp_filter import GraspFilterConfig, predicts_hold
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", required=True, help="an unpacked grasp dataset folder")
@@ -105,7 +108,7 @@ def main() -> None:
         row["pass_kept_pen_le_2mm"] = _rate(pen_ok[sel], kept[sel], obj[sel], rng)
         print(json.dumps(row), flush=True)
     for t in (float(v) for v in args.thresholds.split(",")):
-        keep_t = (force >= t) & (violation <= 0.01)
+        keep_t = predicts_hold(force, violation, replace(GraspFilterConfig(), min_squeeze_force=t))
         row = {"threshold_N": t, "objects": "held_out", "kept": int((fresh & keep_t).sum())}
         row["pass_kept_pen_le_2mm"] = _rate(pen_ok[fresh], keep_t[fresh], obj[fresh], rng)
         print(json.dumps(row), flush=True)

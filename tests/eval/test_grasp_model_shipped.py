@@ -9,7 +9,7 @@ import trimesh
 
 from dexnoma.baselines.grasp import GraspQualityConfig
 from dexnoma.baselines.methods import MethodContext, get_method
-from dexnoma.cli.eval import DEFAULT_METHODS as CLI_DEFAULT_METHODS
+from dexnoma.cli import build_parser
 from dexnoma.eval.config import DEFAULT_METHODS
 from dexnoma.eval.penetration import penetration_depth
 from dexnoma.generative.checkpoint import MODEL_FILE, load_model, shipped_grasp_model_path
@@ -17,7 +17,8 @@ from dexnoma.generative.checkpoint import MODEL_FILE, load_model, shipped_grasp_
 
 def test_the_grasp_baseline_of_eval_is_the_learned_one():
     assert "grasp-model" in DEFAULT_METHODS and "grasp" not in DEFAULT_METHODS
-    assert CLI_DEFAULT_METHODS == ",".join(DEFAULT_METHODS)  # the parser spells the same
+    args = build_parser().parse_args(["eval", "--objects", "objs", "--out", "report"])
+    assert args.methods == ",".join(DEFAULT_METHODS)  # the command line's default is the same
 
 
 def test_shipped_grasp_model_is_the_compact_preset_under_10_mb():

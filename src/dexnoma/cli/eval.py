@@ -15,10 +15,7 @@ import sys
 from typing import Any
 
 from dexnoma.cli import print_json
-
-# eval.config.DEFAULT_METHODS, spelled here so that the parser stays import-light (a test
-# checks that the two agree)
-DEFAULT_METHODS = "dexnoma,nn,noranking,fixed,grasp-model"
+from dexnoma.eval.defaults import DEFAULT_METHODS
 
 
 def register(subparsers: Any) -> None:
@@ -28,9 +25,9 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--methods",
-        default=DEFAULT_METHODS,
+        default=",".join(DEFAULT_METHODS),
         help="comma-separated: dexnoma, dexnoma-eq3, dexnoma-robust, dexnoma-raw, nn, "
-        f"noranking, fixed, grasp, grasp-model (default: {DEFAULT_METHODS})",
+        f"noranking, fixed, grasp, grasp-model (default: {','.join(DEFAULT_METHODS)})",
     )
     p.add_argument(
         "--reality",

@@ -19,9 +19,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from dexnoma.errors import ConfigError
+from dexnoma.eval.defaults import DEFAULT_METHODS
 from dexnoma.sim.reality import PhysicsDraw, RealityGap, draw_physics
-
-DEFAULT_METHODS = ("dexnoma", "nn", "noranking", "fixed", "grasp-model")
 
 
 @dataclass(frozen=True)

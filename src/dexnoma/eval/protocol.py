@@ -154,10 +154,14 @@ def _preflight(config: ProtocolConfig, shared) -> tuple[list[str], dict[str, str
 
         shared.model = load_model(config.model)  # a bad --model is an error (exit 2)
     if "grasp-model" in config.methods:
-        from dexnoma.generative.checkpoint import load_model, shipped_grasp_model_path
+        from dexnoma.generative.checkpoint import (
+            MODEL_FILE,
+            load_model,
+            shipped_grasp_model_path,
+        )
 
         shipped = shipped_grasp_model_path()
-        if config.grasp_model is None and not (shipped / "model.safetensors").is_file():
+        if config.grasp_model is None and not (shipped / MODEL_FILE).is_file():
             raise ConfigError(
                 "method grasp-model needs --grasp-model RUN: the shipped grasp model is "
                 f"missing from {shipped} (reinstall dexnoma)"

@@ -47,6 +47,18 @@ class GraspFilterConfig:
         return asdict(self)
 
 
+def predicts_hold(
+    force: np.ndarray, violation: np.ndarray, config: GraspFilterConfig | None = None
+) -> np.ndarray:
+    """The filter's rule, ``(n,)`` bool: a planned squeeze ``force (n,)`` (N) of at least
+    ``min_squeeze_force`` (and above 0: no plan, no hold) and a ``violation (n,)`` (rad) of
+    at most ``max_joint_violation``."""
+    config = GraspFilterConfig() if config is None else config
+    return (np.asarray(force) >= max(config.min_squeeze_force, 1e-9)) & (
+        np.asarray(violation) <= config.max_joint_violation
+    )
+
+
 def grasp_scores(
     mesh: trimesh.Trimesh,
     parts: Sequence[trimesh.Trimesh],
@@ -94,6 +106,5 @@ def grasp_scores(
         "squeeze_force": force,
         "squeeze_min_finger_force": weakest,
         "joint_violation": violation,
-        "predicted_hold": (force >= max(config.min_squeeze_force, 1e-9))
-        & (violation <= config.max_joint_violation),
+        "predicted_hold": predicts_hold(force, violation, config),
     }
