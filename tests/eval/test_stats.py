@@ -80,3 +80,15 @@ def test_default_pairs():
     assert np.all([a != b for a, b in pairs])
     assert ("dexnoma", "dexnoma-raw") not in pairs
     assert ("dexnoma", "dexnoma-raw") in default_pairs(["dexnoma", "dexnoma-raw"])
+
+
+def test_trials_of_different_cell_seeds_are_not_paired():
+    # two run seeds of the same cell: a pools both, b ran only seed 7
+    a = [_rec("o1", 0, "a", [1, 1]) | {"seed": s} for s in (7, 8)]
+    b = [_rec("o1", 0, "b", [0, 1]) | {"seed": 7}]
+    d = paired_difference(a + b, "a", "b")
+    assert d.trials == 2 and d.a_only == 1 and d.b_only == 0
+    # both seeds on both sides: four trials, each paired with its own draw
+    b.append(_rec("o1", 0, "b", [1, 0]) | {"seed": 8})
+    d = paired_difference(a + b, "a", "b")
+    assert d.trials == 4 and d.a_only == 2 and d.difference == pytest.approx(0.5)

@@ -106,6 +106,10 @@ def _binomial_two_sided(k: int, n: int) -> float:
 
 
 def _trial_outcomes(records: list[dict], method: str) -> dict[tuple, bool]:
+    """Outcome of each of ``method``'s trials, keyed by (object, direction, the cell's
+    seed, trial): the record's ``seed`` is ``cell_seed(run seed, object, direction)``, the
+    same for every method and model of a run, so reports of several run seeds pool without
+    two different draws being paired (a record without ``seed`` counts as 0)."""
     out = {}
     for r in records:
         if r["method"] != method:
@@ -113,7 +117,7 @@ def _trial_outcomes(records: list[dict], method: str) -> dict[tuple, bool]:
         trials = r.get("trials") or []
         for t in range(int(r["num_trials"])):
             ok = bool(trials[t]["success"]) if t < len(trials) else False
-            out[(r["object_id"], int(r["direction_index"]), t)] = ok
+            out[(r["object_id"], int(r["direction_index"]), int(r.get("seed", 0)), t)] = ok
     return out
 
 
