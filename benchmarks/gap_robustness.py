@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from model_reach_push import test_scans  # noqa: E402
+from model_reach_push import paired_over_objects, test_scans  # noqa: E402
 
 RATES = ("nominal", "physics", "gap", "physics_given_nominal")
 
@@ -156,22 +156,9 @@ def main() -> None:
     first = model_names[0]
     for name in model_names[1:]:
         for key in RATES:
-            per_obj: dict[str, list[float]] = {}
-            for a, b in zip(
-                [r for r in rows if r["model"] == first],
-                [r for r in rows if r["model"] == name],
-                strict=True,
-            ):
-                ra, rb = _rates(a)[key], _rates(b)[key]
-                if not (math.isnan(ra) or math.isnan(rb)):
-                    per_obj.setdefault(a["object"], []).append(rb - ra)
-            diffs = np.array([np.mean(v) for v in per_obj.values()])
-            boot = [boot_rng.choice(diffs, len(diffs)).mean() for _ in range(2000)]
-            summary[name][f"{key}_minus_{first}"] = [
-                round(float(diffs.mean()), 4),
-                round(float(np.percentile(boot, 2.5)), 4),
-                round(float(np.percentile(boot, 97.5)), 4),
-            ]
+            summary[name][f"{key}_minus_{first}"] = paired_over_objects(
+                rows, first, name, lambda r, key=key: _rates(r)[key], boot_rng
+            )
     print(json.dumps({"summary": summary}), flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))

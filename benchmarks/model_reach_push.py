@@ -51,6 +51,30 @@ def test_scans(packs: Path, shared: Path, kinds: list[str]) -> list[Path]:
     return out
 
 
+def paired_over_objects(
+    rows: list[dict], first: str, name: str, value, rng: np.random.Generator
+) -> list[float]:
+    """Model ``name`` minus model ``first`` on the same cells: ``value(row)`` (a rate, or
+    NaN to leave the cell out) differenced per cell, averaged per object, then the mean
+    over objects and its bootstrap 95 % interval (2,000 resamples of the objects)."""
+    per_obj: dict[str, list[float]] = {}
+    for a, b in zip(
+        [r for r in rows if r["model"] == first],
+        [r for r in rows if r["model"] == name],
+        strict=True,
+    ):
+        va, vb = value(a), value(b)
+        if not (np.isnan(va) or np.isnan(vb)):
+            per_obj.setdefault(a["object"], []).append(vb - va)
+    diffs = np.array([np.mean(v) for v in per_obj.values()])
+    boot = [rng.choice(diffs, len(diffs)).mean() for _ in range(2000)]
+    return [
+        round(float(diffs.mean()), 4),
+        round(float(np.percentile(boot, 2.5)), 4),
+        round(float(np.percentile(boot, 97.5)), 4),
+    ]
+
+
 def _count(reasons) -> dict[str, int]:
     out: dict[str, int] = {}
     for r in reasons:
@@ -137,20 +161,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     for name in names[1:]:
         for key in ("reach", "push", "both"):
-            per_obj = {}
-            for a, b in zip(
-                [r for r in rows if r["model"] == first],
-                [r for r in rows if r["model"] == name],
-                strict=True,
-            ):
-                per_obj.setdefault(a["object"], []).append((b[key] - a[key]) / a["n"])
-            diffs = np.array([np.mean(v) for v in per_obj.values()])
-            boot = [rng.choice(diffs, len(diffs)).mean() for _ in range(2000)]
-            summary[name][f"{key}_minus_{first}"] = [
-                round(float(diffs.mean()), 4),
-                round(float(np.percentile(boot, 2.5)), 4),
-                round(float(np.percentile(boot, 97.5)), 4),
-            ]
+            summary[name][f"{key}_minus_{first}"] = paired_over_objects(
+                rows, first, name, lambda r, key=key: r[key] / r["n"], rng
+            )
     print(json.dumps({"summary": summary}), flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps({"rows": rows, "summary": summary}, indent=1))
