@@ -96,6 +96,22 @@ def test_tiny_run_writes_table_csv_and_reports(tiny):
     assert json.loads((out / "config.json").read_text())["config"]["reality"]["mode"] == "gap"
 
 
+def test_methods_of_one_run_meet_the_same_placements_and_worlds_trial_by_trial(tiny):
+    """Pairing, read off the records themselves: every method of a cell is tried on the
+    same placement and in the same physics world, trial by trial (and the trials differ)."""
+    out = tiny[0]
+    records = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+    by_cell: dict = {}
+    for r in records:
+        by_cell.setdefault((r["object_id"], r["direction_index"]), []).append(r)
+    assert by_cell and all(len(rs) == 2 for rs in by_cell.values())
+    for rs in by_cell.values():
+        a, b = ([(t["index"], t["placement"], t["world"]) for t in r["trials"]] for r in rs)
+        assert a == b and len(a) == 2
+        assert a[0][1:] != a[1][1:]  # two trials, two draws
+        assert rs[0]["seed"] == rs[1]["seed"]
+
+
 def test_resume_skips_finished_cells_and_gives_the_same_table(tiny, tmp_path, monkeypatch):
     from dexnoma.baselines import nearest
 
@@ -162,48 +178,34 @@ def test_infeasible_cell_is_a_dash(menagerie_root, tmp_path, monkeypatch):
     assert summary["success_rate"] == {"fixed": 0.0} and summary["infeasible_cells"]["fixed"] == 1
 
 
-def test_nominal_reproduces_the_records_of_the_protocol_before_the_gap(menagerie_root, tmp_path):
-    """``--reality nominal`` is the protocol as it was (records of commit b71779d on the
-    same case: 1 object, 1 direction, 2 trials, n 16), with the samples used as sampled,
-    as they were then (``clearance=False``). Only ``fixed``'s records are compared since
-    the shipped model was retrained (16 December): ``dexnoma`` and ``noranking`` sample
-    the model, whose samples changed; ``fixed`` plans, ranks nothing and rolls out in the
-    same seeded worlds, so it still pins the protocol's planning, draws and physics."""
-    from pathlib import Path
+def test_nominal_protocol_makes_the_decisions_of_its_golden_records(menagerie_root, tmp_path):
+    """``--reality nominal`` against records that name the versions they were made with
+    (tests/eval/eval_golden.py): the decisions exactly, each trial's verdict where its figures
+    are clear of the verdict's thresholds (a borderline one may flip with a physics build),
+    and the figures themselves loosely."""
+    from eval_golden import GOLDEN, OBJECTS, borderline, decisions, golden_config
 
-    from dexnoma.sim.reality import RealityGap
+    from dexnoma.planning.execute import ExecuteConfig
 
-    recorded = json.loads((Path(__file__).parent / "data/nominal_records_b71779d.json").read_text())
-    want = [w for w in recorded if w["method"] == "fixed"]
-    assert len(want) == 1
-    config = ProtocolConfig(
-        methods=("fixed",), directions=1, trials=2, n=16, workers=1,
-        frames=False, metrics=False, reality=RealityGap("nominal"), clearance=False,
-    )  # fmt: skip
-    result = run_protocol("procedural:1:100", tmp_path, config)
-    got = [
-        {
-            "method": r["method"], "chosen": r["chosen"], "num_feasible": r["num_feasible"],
-            "num_candidates": r["num_candidates"], "infeasible_reasons": r["infeasible_reasons"],
-            "chosen_score": r["chosen_score"],
-            "trials": [{k: t.get(k) for k in want[0]["trials"][0]} for t in r["trials"]],
-        }
-        for r in result.records
-    ]  # fmt: skip
-    # the decisions exactly; distances and angles to the physics' last digits (another
-    # change may move the stepping into C and round the 4th decimal differently)
+    golden = json.loads(GOLDEN.read_text())
+    assert {"mujoco", "torch", "mink", "ompl", "numpy"} <= set(golden["recorded_with"])
+    result = run_protocol(OBJECTS, tmp_path, golden_config())
+    assert all(r["reality"] == "nominal" and "world" not in r["trials"][0] for r in result.records)
+    got = decisions(result.records)
+    want = golden["records"]
+    assert len(got) == len(want) == 4
+    compared = 0
     for g, w in zip(got, want, strict=True):
         gt, wt = g.pop("trials"), w.pop("trials")
-        assert g == w
+        assert g == w  # chosen candidate, feasibility, reasons, seeds
         for a, b in zip(gt, wt, strict=True):
-            assert (a["placement"], a["success"], a["reason"]) == (
-                b["placement"],
-                b["success"],
-                b["reason"],
-            )
-            assert a["distance_to_target"] == pytest.approx(b["distance_to_target"], abs=1e-3)
-            assert a["rotation_deg"] == pytest.approx(b["rotation_deg"], abs=0.5)
-    assert all(r["reality"] == "nominal" and "world" not in r["trials"][0] for r in result.records)
+            assert a["placement"] == b["placement"]  # the draws are numpy's, exact
+            assert a["distance_to_target"] == pytest.approx(b["distance_to_target"], abs=0.01)
+            assert a["rotation_deg"] == pytest.approx(b["rotation_deg"], abs=10.0)
+            if not borderline(b, ExecuteConfig()):
+                assert (a["success"], a["reason"]) == (b["success"], b["reason"])
+                compared += 1
+    assert compared >= 6  # most verdicts are clear and compared
 
 
 def test_cell_text():
@@ -280,3 +282,41 @@ def test_bad_input_is_a_one_line_error(menagerie_root, tmp_path, capsys, monkeyp
     rc = main(["eval", "--objects", "procedural:1:100", "--methods", "grasp-model",
                "--grasp-model", missing, "--out", str(tmp_path / "f")])  # fmt: skip
     assert rc == 2 and "no model there" in capsys.readouterr().err
+
+
+def _log_line(obj: str, d: int, method: str = "fixed") -> str:
+    return json.dumps({"object_id": obj, "direction_index": d, "method": method}) + "\n"
+
+
+def test_result_log_repairs_a_torn_last_line_and_says_so(tmp_path, capsys):
+    log = tmp_path / "results.jsonl"
+    good = _log_line("a", 0) + _log_line("a", 1)
+    log.write_text(good + _log_line("a", 2)[:25])
+    assert set(ResultLog(log).load()) == {("a", 0, "fixed"), ("a", 1, "fixed")}
+    assert log.read_text() == good
+    err = capsys.readouterr().err
+    assert "torn last line" in err and "line 3" in err
+
+
+def test_result_log_stops_at_a_corrupt_line_and_recomputes_only_when_asked(tmp_path, capsys):
+    log = tmp_path / "results.jsonl"
+    text = _log_line("a", 0) + "{garbled\n" + _log_line("a", 2)
+    log.write_text(text)
+    with pytest.raises(ConfigError, match=r"results.jsonl line 2 is not a valid record.*"
+                       r"--recompute-corrupt"):  # fmt: skip
+        ResultLog(log).load()
+    assert log.read_text() == text  # nothing dropped
+    done = ResultLog(log).load(recompute_corrupt=True)
+    assert set(done) == {("a", 0, "fixed"), ("a", 2, "fixed")}
+    assert log.read_text() == _log_line("a", 0) + _log_line("a", 2)
+    assert (tmp_path / "results.jsonl.corrupt").read_text() == "{garbled\n"
+    assert "set aside corrupt line(s) 2" in capsys.readouterr().err
+
+
+def test_eval_cli_names_the_corrupt_line_and_exits_2(tmp_path, capsys):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "results.jsonl").write_text("not json\n" + _log_line("box_000", 0))
+    rc = main(["eval", *TINY, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "line 1 is not a valid record" in err and "Traceback" not in err

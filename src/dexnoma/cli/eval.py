@@ -79,6 +79,11 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="run nothing: rewrite the report from the finished cells in REPORT",
     )
+    p.add_argument(
+        "--recompute-corrupt",
+        action="store_true",
+        help="set corrupt lines of REPORT/results.jsonl aside and run their cells again",
+    )
     p.add_argument("--out", required=True, help="report folder (re-run to resume)")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
     p.set_defaults(func=run)
@@ -123,6 +128,7 @@ def run(args) -> int:
         config,
         after_object=lambda r: write_report(r, args.out),
         compute=not args.report_only,
+        recompute_corrupt=args.recompute_corrupt,
     )
     paths, summary = write_report(result, args.out)
     if args.json:

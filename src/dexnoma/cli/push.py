@@ -100,6 +100,7 @@ def run(args) -> int:
     from dexnoma.planning.multistep import MultiStepConfig
     from dexnoma.planning.push import PushJob, PushJobConfig
     from dexnoma.planning.world import ObjectPlacement
+    from dexnoma.provenance import versions
     from dexnoma.push_result import PoseSource, push_video, write_json, write_push_result
     from dexnoma.sim.reality import RealityGap
     from dexnoma.types import push_direction
@@ -140,6 +141,7 @@ def run(args) -> int:
     job = PushJob(seen, seen_parts, config, placement)
     doc = {
         "version": __version__,
+        "versions": versions(),
         "mesh": str(args.mesh),
         "scale": args.scale,
         "method": method.name,
@@ -181,6 +183,8 @@ def run(args) -> int:
     summary.update(
         out=str(out), method=method.name, seconds_total=round(time.perf_counter() - t_all, 3)
     )
+    # nominal executes in the world that ranked the plan: a prediction, not a test
+    summary["execution_world"] = "gap" if gap.enabled else "planning"
     write_json(out / "summary.json", summary)
     _report(args, summary)
     return 0
@@ -265,7 +269,13 @@ def _report(args, summary: dict) -> None:
         f"chosen pose {s['chosen']} score {s['chosen_score']}"
         if s["chosen"] is not None
         else "no feasible pose: nothing executed",
-        f"execution: {'success' if s['success'] else 'failure'} ({s['reason']}), "
+        (
+            "execution in a gap world (true mesh, drawn physics and placement): "
+            if s.get("execution_world") == "gap"
+            else "execution in the planning world (the ranking's own prediction, not a test; "
+            "--reality gap tests it): "
+        )  # fmt: skip
+        + f"{'success' if s['success'] else 'failure'} ({s['reason']}), "
         f"distance to target {s['distance_to_target']} m, rotation {s['rotation_deg']} deg",
         "timings (s): " + ", ".join(f"{k} {v}" for k, v in s["seconds"].items()),
         f"wrote {s['out']}",

@@ -67,6 +67,7 @@ def dataset_recipe(dataset_dir: str | os.PathLike) -> dict:
         raise ConfigError(f"{path} not found; DATASET must be a `dexnoma generate --out` folder")
     recipe = json.loads(path.read_text())
     recipe.pop("dexnoma_version", None)
+    recipe.pop("versions", None)
     return recipe
 
 
@@ -398,9 +399,11 @@ def unpack(packs_dir: str | os.PathLike, out: str | os.PathLike, partial: bool =
     if config_path.is_file() and dataset_recipe(folder) != recipe:
         raise ConfigError(f"{folder} holds another recipe; unpack into a new folder")
     from dexnoma import __version__
+    from dexnoma.provenance import versions
 
     folder.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(config_path, json.dumps({**recipe, "dexnoma_version": __version__}, indent=1))
+    doc = {**recipe, "dexnoma_version": __version__, "versions": versions()}
+    atomic_write_text(config_path, json.dumps(doc, indent=1))
     units = [UnitSpec(**s.meta["unit"]) for s in shards]
     store = consolidate(
         folder,

@@ -26,6 +26,7 @@ from dexnoma.data.shards import Shard, read_shard, shard_path, write_shard
 from dexnoma.data.store import consolidate
 from dexnoma.data.units import list_objects, list_units
 from dexnoma.errors import ConfigError
+from dexnoma.provenance import versions
 
 
 def run_recipe(objects_spec: str, config: GenerateConfig) -> dict:
@@ -41,13 +42,15 @@ def _check_config(folder: Path, objects_spec: str, config: GenerateConfig) -> di
     if path.is_file():
         previous = json.loads(path.read_text())
         previous.pop("dexnoma_version", None)
+        previous.pop("versions", None)
         if previous != recipe:
             raise ConfigError(
                 f"{folder} was generated with another recipe (see its "
                 "config.json); use the same options to resume or a new --out"
             )
     else:
-        atomic_write_text(path, json.dumps({**recipe, "dexnoma_version": __version__}, indent=1))
+        doc = {**recipe, "dexnoma_version": __version__, "versions": versions()}
+        atomic_write_text(path, json.dumps(doc, indent=1))
     return recipe
 
 

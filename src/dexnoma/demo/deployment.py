@@ -20,6 +20,7 @@ from dexnoma.demo.records import (
 
 def deployment_stage(out: Path, config: DemoConfig, state: dict, say: Progress) -> Stage:
     from dexnoma.planning.push import PushJob, PushJobConfig
+    from dexnoma.provenance import versions
     from dexnoma.push_result import PoseSource, push_video, write_json, write_push_result
     from dexnoma.viz.pose_render import render_poses
 
@@ -49,7 +50,7 @@ def deployment_stage(out: Path, config: DemoConfig, state: dict, say: Progress) 
     say("deployment: writing the plan and the pictures")
     write_push_result(push_dir, job, outcome, cands, placement, u, source, video=video)
     s = outcome.summary()
-    s.update(out=str(push_dir), method=method.name)
+    s.update(out=str(push_dir), method=method.name, execution_world="planning")
     write_json(push_dir / "summary.json", s)
     job_doc = {
         "method": method.name,
@@ -58,6 +59,7 @@ def deployment_stage(out: Path, config: DemoConfig, state: dict, say: Progress) 
         "placement": placement.to_dict(),
         "direction": u.tolist(),
         "job": job_config.to_dict(),
+        "versions": versions(),
     }
     write_json(push_dir / "config.json", job_doc)
     feasible = outcome.feasible
@@ -79,7 +81,10 @@ def deployment_stage(out: Path, config: DemoConfig, state: dict, say: Progress) 
         "chosen sample": "none" if s["chosen"] is None else s["chosen"],
         "its score V": s["chosen_score"],
         "its Eq. 3 terms": terms_text(s["chosen_terms"]),
-        "execution": ("success" if s["success"] else "failure") + f" ({s['reason']})",
+        "execution (in the planning world: the ranking's own prediction, not a test)": (
+            "success" if s["success"] else "failure"
+        )
+        + f" ({s['reason']})",
         "object's distance to the target": cm_text(s["distance_to_target"]),
         "object's rotation": "–" if s["rotation_deg"] is None else f"{s['rotation_deg']:.1f}°",
         "times": ", ".join(f"{k} {v:.1f} s" for k, v in s["seconds"].items()),

@@ -31,6 +31,7 @@ def run_demo(
     ``config.json`` into ``out``; ``progress(line)`` hears about each stage."""
     from dexnoma import __version__
     from dexnoma.atomic import atomic_write_text
+    from dexnoma.provenance import versions
 
     config = DemoConfig() if config is None else config
     config.validate()
@@ -51,7 +52,12 @@ def run_demo(
         stages.append(stage)
     seconds = time.perf_counter() - t_all
     result = DemoResult(out, config, stages, state["success"], seconds, state["numbers"])
-    meta = {"version": __version__, "demo": config.to_dict(), "machine": machine()}
+    meta = {
+        "version": __version__,
+        "versions": versions(),
+        "demo": config.to_dict(),
+        "machine": machine(),
+    }
     atomic_write_text(out / "config.json", json.dumps(meta, indent=1))
     atomic_write_text(out / "summary.json", json.dumps(result.summary(), indent=1))
     write_page(result)

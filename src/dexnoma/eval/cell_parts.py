@@ -34,6 +34,8 @@ def trial_dict(i: int, placement, result, world=None) -> dict:
         collisions=list(result.collisions),
         contact_fraction=round(float(result.hand_object_contact_fraction), 3),
     )
+    if result.reason == "collision":  # what the push alone would have been judged
+        out["push_reason"] = result.push_reason
     return out
 
 

@@ -18,8 +18,10 @@ direction, the method, ``reality``, the candidates (``num_candidates``, ``num_fe
 ``pose_object_frame``), ``predicted`` (the ranking's roll-out(s) of the chosen plan in the
 planning world(s)), ``feasible``, ``trials`` (placement, world, success, reason, distance,
 rotation, collisions per trial), ``successes``, ``metrics``, ``frames``,
-``sampling_seconds`` and ``seconds`` per stage; ``error`` is the one-line message when the
-method could not run.
+``sampling_seconds`` and ``seconds`` per stage; ``plans_digest`` (a fingerprint of every
+candidate's plan: two runs that planned alike show the same) and ``num_time_capped`` (plans
+whose search hit its safety-net time cap: 0 unless a query ran away); ``error`` is the
+one-line message when the method could not run.
 """
 
 from __future__ import annotations
@@ -200,6 +202,7 @@ class ObjectRun:
     def cell(self, d: int, u_world: np.ndarray, name: str) -> dict:
         from dexnoma.baselines.methods import get_method
         from dexnoma.planning.execute import execute
+        from dexnoma.planning.plan import plans_digest
         from dexnoma.planning.push import PushOutcome
         from dexnoma.planning.world import table_direction
         from dexnoma.ranking.score import rank_config
@@ -247,6 +250,8 @@ class ObjectRun:
                 replace(self.base, rank_mode=method.rank_mode, seed=seed, rank=score)
             )
             plans, timings["plan"] = self._plans(method, d, candidates, u)
+            record["plans_digest"] = plans_digest(plans)
+            record["num_time_capped"] = sum(p.time_capped for p in plans)
             terms: list = [None] * len(plans)
             scores = np.full(len(plans), np.nan)
             rolls = None

@@ -70,31 +70,63 @@ def cell_key(record: dict) -> tuple[str, int, str]:
     return (record["object_id"], int(record["direction_index"]), record["method"])
 
 
+def _parse_record(line: str) -> dict | None:
+    """The record of one log line, or ``None`` if it is not one."""
+    try:
+        rec = json.loads(line)
+        cell_key(rec)
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return None
+    return rec
+
+
 class ResultLog:
-    """``results.jsonl``: one record per line, appended with fsync. A torn last line (a
-    crash mid-write) is dropped when the log is opened."""
+    """``results.jsonl``: one record per line, appended with fsync.
+
+    Opening it never drops a line silently. A torn last line (a crash mid-write: no
+    newline, or not a record) is removed and reported; its cell runs again. A corrupt
+    line anywhere else stops the run with its file and line number, unless
+    ``recompute_corrupt``: then such lines move to ``results.jsonl.corrupt`` (kept for
+    inspection), are reported, and the cells they held run again."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
 
-    def load(self) -> dict[tuple[str, int, str], dict]:
+    def load(self, recompute_corrupt: bool = False) -> dict[tuple[str, int, str], dict]:
         if not self.path.is_file():
             return {}
         text = self.path.read_text()
-        records, good = {}, []
-        for line in text.splitlines(keepends=True):
-            try:
-                rec = json.loads(line)
-                key = cell_key(rec)
-            except (ValueError, KeyError, TypeError):
-                continue
-            if not line.endswith("\n"):
-                continue
-            records[key] = rec
-            good.append(line)
-        if "".join(good) != text:
-            from dexnoma.atomic import atomic_write_text
+        lines = text.splitlines(keepends=True)
+        records, good, corrupt = {}, [], []
+        for number, line in enumerate(lines, 1):
+            rec = _parse_record(line)
+            last = number == len(lines)
+            if rec is not None and line.endswith("\n"):
+                records[cell_key(rec)] = rec
+                good.append(line)
+            elif last:
+                warn(f"{self.path}: removed a torn last line ({len(line)} bytes, line "
+                     f"{number}: a run stopped mid-write); its cell runs again")  # fmt: skip
+            else:
+                corrupt.append((number, line))
+        if corrupt and not recompute_corrupt:
+            number, line = corrupt[0]
+            more = f" (and {len(corrupt) - 1} more)" if len(corrupt) > 1 else ""
+            raise ConfigError(
+                f"{self.path} line {number} is not a valid record{more}: "
+                f"{line[:60].strip()!r}; fix or delete it, or pass --recompute-corrupt "
+                "to set it aside and run its cell again"
+            )
+        from dexnoma.atomic import atomic_write_text
 
+        if corrupt:
+            side = self.path.with_name(self.path.name + ".corrupt")
+            kept = side.read_text() if side.is_file() else ""
+            atomic_write_text(side, kept + "".join(line for _, line in corrupt))
+            where = ", ".join(str(n) for n, _ in corrupt)
+            warn(f"{self.path}: set aside corrupt line(s) {where} in {side.name}; "
+                 "their cells run again")  # fmt: skip
+        if "".join(good) != text:
             atomic_write_text(self.path, "".join(good))
         return records
 
@@ -111,6 +143,7 @@ class ResultLog:
 def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None:
     from dexnoma import __version__
     from dexnoma.atomic import atomic_write_text
+    from dexnoma.provenance import versions
 
     path = out / CONFIG_NAME
     if have_records and path.is_file():
@@ -131,13 +164,23 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
                 f"{out} holds results made with other settings ({diff}); "
                 "use a new --out folder or the same options"
             )
-    atomic_write_text(
-        path,
-        json.dumps(
-            {"version": __version__, "config": config.to_dict(), "resume_key": config.resume_key()},
-            indent=1,
-        ),
-    )
+    doc = {
+        "version": __version__,
+        "versions": versions(),
+        "config": config.to_dict(),
+        "resume_key": config.resume_key(),
+    }
+    if path.is_file():  # a resumed run keeps the versions of the runs before it
+        try:
+            previous = json.loads(path.read_text())
+        except ValueError:
+            previous = {}
+        earlier = previous.get("earlier_versions", [])
+        if previous.get("versions") and previous["versions"] != doc["versions"]:
+            earlier = [*earlier, previous["versions"]]
+        if earlier:
+            doc["earlier_versions"] = earlier
+    atomic_write_text(path, json.dumps(doc, indent=1))
 
 
 # ------------------------------------------------------------------ the run
@@ -192,13 +235,15 @@ def run_protocol(
     config: ProtocolConfig,
     after_object: Callable[[ProtocolResult], None] | None = None,
     compute: bool = True,
+    recompute_corrupt: bool = False,
 ) -> ProtocolResult:
     """Run (or resume) the protocol on a mesh folder or ``procedural:N[:SEED]``.
 
     ``after_object(result_so_far)`` is called after each object (e.g. to refresh the
     report). ``compute=False`` runs nothing and returns the finished cells only (a report
-    of a run in progress). Returns the records of every cell of this run's objects ×
-    directions × methods.
+    of a run in progress). ``recompute_corrupt``: set corrupt lines of the results log
+    aside and re-run their cells (``ResultLog``; by default they stop the run). Returns
+    the records of every cell of this run's objects × directions × methods.
     """
     from dexnoma.data.units import list_objects
 
@@ -208,7 +253,7 @@ def run_protocol(
     out.mkdir(parents=True, exist_ok=True)
     entries = list_objects(objects, out, seed=config.seed)
     log = ResultLog(out / RESULTS_NAME)
-    done = log.load()
+    done = log.load(recompute_corrupt=recompute_corrupt)
     _check_resume(out, config, bool(done))
     shared = SharedResources()
     methods, skipped = _preflight(config, shared)

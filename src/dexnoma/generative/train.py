@@ -49,6 +49,7 @@ from dexnoma.generative.diffusion import diffusion_loss, fit_normalizer, train_s
 from dexnoma.generative.normalizer import Normalizer
 from dexnoma.llvm_order import check_triton_loadable
 from dexnoma.models.unet import PoseUNet, count_parameters
+from dexnoma.provenance import versions
 
 
 def resolve_device(device: str) -> torch.device:
@@ -240,6 +241,7 @@ def train(
         "steps_per_epoch": steps_per_epoch,
         "num_parameters": count_parameters(model),
         "dexnoma_version": __version__,
+        "versions": versions(),
     }
     _write_json(out / "config.json", run_info)
     writer = _tensorboard_writer(out / "tb", state.step) if tensorboard else None

@@ -23,6 +23,7 @@ from dexnoma.errors import ConfigError
 from dexnoma.objects.category import categorize
 from dexnoma.objects.families import FAMILY_NAMES
 from dexnoma.objects.procedural import make_object
+from dexnoma.provenance import versions
 
 
 @dataclass(frozen=True)
@@ -111,6 +112,7 @@ def make_objects(config: ProceduralConfig, out_dir: str | Path) -> list[dict[str
             | describe(mesh)
         )
     resolved = asdict(config) | {"families": list(config.families)}
-    write_json(out / "config.json", {"config": resolved, "dexnoma_version": __version__})
+    doc = {"config": resolved, "dexnoma_version": __version__, "versions": versions()}
+    write_json(out / "config.json", doc)
     write_json(out / "manifest.json", {"objects": entries, "dexnoma_version": __version__})
     return entries

@@ -11,8 +11,10 @@ the scene's contact sensors (``sim/scene_index.py``) where the former per-step l
 after the push and hold, the object's centre (of mass) is within ``success_distance`` of
 the target (start + ``push_distance`` · u_dir, in the table plane) and it turned by at most
 ``max_rotation_deg``. Contacts of the arm with anything, and of the hand with the table,
-are recorded as collisions (Eq. 3's L_coll on the executed motion). A MuJoCo warning
-stops the roll-out and fails it (``numerical_nan`` / ``numerical_warning``).
+deeper than ``collision_depth`` are collisions (Eq. 3's L_coll on the executed motion) and,
+with ``safety_stop`` (default), fail the trial with reason ``collision``, as a real arm's
+collision detection would stop it; ``push_reason`` keeps the push's own verdict. A MuJoCo
+warning stops the roll-out and fails it (``numerical_nan`` / ``numerical_warning``).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class ExecuteConfig:
     topple_tilt_deg: float = 45.0
     check_every: int = 5
     collision_depth: float = 2e-3
+    safety_stop: bool = True  # an arm contact or a hand–table contact fails the trial
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -60,6 +63,7 @@ class ExecutionResult:
     tilt_deg: float
     collision: bool
     collisions: list[str] = field(default_factory=list)
+    push_reason: str = ""  # the push's verdict before the safety stop (== reason without one)
     hand_object_contact_fraction: float = 0.0
     tracking_error_max: float = 0.0
     initial_object_pose: np.ndarray = field(default_factory=lambda: np.zeros(7))
@@ -72,6 +76,9 @@ class ExecutionResult:
         d["initial_object_pose"] = np.asarray(self.initial_object_pose).tolist()
         d["final_object_pose"] = np.asarray(self.final_object_pose).tolist()
         return d
+
+
+SAFETY_COLLISIONS = frozenset({"arm", "hand-table"})  # what a robot's safety stop halts on
 
 
 def reset_arm_scene(scene: Scene, data: mujoco.MjData, q_arm, q_hand, object_qpos) -> None:
@@ -196,9 +203,13 @@ def execute(
             max_rotation_deg=cfg.max_rotation_deg,
             success_distance=cfg.success_distance,
         )
+    push_reason = reason
+    if cfg.safety_stop and collisions & SAFETY_COLLISIONS and trouble is None:
+        reason = "collision"
     return ExecutionResult(
         success=reason == "ok",
         reason=reason,
+        push_reason=push_reason,
         distance_to_target=dist,
         displacement=moved,
         rotation_deg=rot,

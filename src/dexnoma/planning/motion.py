@@ -1,11 +1,19 @@
 """Collision-free joint-space motions with OMPL (RRT-Connect + path simplification).
 
-    path = plan_joint_motion(checker, q_start, q_goal, lower, upper, MotionConfig())
-    # (K, 7) waypoints from q_start to q_goal, every motion between them checked, or None
+    result = plan_joint_motion(checker, q_start, q_goal, lower, upper, MotionConfig(), seed=7)
+    result.path          # (K, 7) waypoints from q_start to q_goal, or None
+    result.checks        # validity checks spent (search + simplification)
+    result.time_capped   # True if the safety-net time cap ended it (then not reproducible)
 
 The state space is the arm's 7 joint angles within their limits; a state is valid when
 ``checker.collides(q)`` is ``None``. OMPL checks each motion at ``resolution`` (a fraction
-of the space's extent). A start or goal in collision returns ``None`` at once.
+of the space's extent). A start or goal in collision returns no path at once.
+
+Deterministic: OMPL's generators are seeded from ``seed`` for this query alone
+(``ompl_seed.seeded_ompl``), and the search and the simplification each stop after a
+number of validity checks (``max_checks``, ``simplify_checks``), so the same query gives
+the same path on any machine under any load. ``time_cap`` only guards against a run-away
+query; a result that reached it says so.
 """
 
 from __future__ import annotations
@@ -14,15 +22,21 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from dexnoma.errors import ConfigError
 from dexnoma.planning.collision import CollisionChecker
+from dexnoma.planning.ompl_seed import WorkBudget, seeded_ompl
 
 
 @dataclass(frozen=True)
 class MotionConfig:
-    """``time_limit`` (s) per query; ``resolution``: motion-check step as a fraction of the
-    joint space's extent; ``simplify``: shortcut the path with OMPL's simplifier."""
+    """``max_checks``: validity checks the search may spend (its budget);
+    ``simplify_checks``: those the path simplifier may spend; ``time_cap`` (s): a safety
+    net per stage, never the budget; ``resolution``: motion-check step as a fraction of
+    the joint space's extent; ``simplify``: shortcut the path with OMPL's simplifier."""
 
-    time_limit: float = 0.2
+    max_checks: int = 4000
+    simplify_checks: int = 1000
+    time_cap: float = 10.0
     resolution: float = 0.004
     simplify: bool = True
     planner: str = "RRTConnect"
@@ -31,13 +45,13 @@ class MotionConfig:
         return asdict(self)
 
 
-def _ompl():
-    from ompl import base as ob
-    from ompl import geometric as og
-    from ompl import util as ou
+@dataclass
+class MotionResult:
+    """A path ``(K, 7)`` or ``None``, the checks spent, and whether the time cap fired."""
 
-    ou.setLogLevel(ou.LOG_ERROR)
-    return ob, og
+    path: np.ndarray | None
+    checks: int = 0
+    time_capped: bool = False
 
 
 def plan_joint_motion(
@@ -47,53 +61,60 @@ def plan_joint_motion(
     lower: np.ndarray,
     upper: np.ndarray,
     config: MotionConfig | None = None,
-) -> np.ndarray | None:
-    """A collision-free path ``(K, 7)`` from ``q_start`` to ``q_goal`` (inclusive) or ``None``."""
+    seed: int = 1,
+) -> MotionResult:
+    """A collision-free path from ``q_start (7,)`` to ``q_goal (7,)`` (inclusive)."""
+    from ompl import base as ob
+    from ompl import geometric as og
+
     config = MotionConfig() if config is None else config
     q_start = np.asarray(q_start, dtype=np.float64)
     q_goal = np.asarray(q_goal, dtype=np.float64)
     if checker.collides(q_start) is not None or checker.collides(q_goal) is not None:
-        return None
-    ob, og = _ompl()
+        return MotionResult(None, 2)
+    planner_cls = getattr(og, config.planner, None)
+    if planner_cls is None:
+        raise ConfigError(f"OMPL has no geometric planner {config.planner!r}; try RRTConnect")
+    search = WorkBudget(config.max_checks, config.time_cap)
     dim = len(q_start)
-    space = ob.RealVectorStateSpace(dim)
-    bounds = ob.RealVectorBounds(dim)
-    for i in range(dim):
-        bounds.setLow(i, float(lower[i]))
-        bounds.setHigh(i, float(upper[i]))
-    space.setBounds(bounds)
-    setup = og.SimpleSetup(space)
     buf = np.empty(dim)
 
     def valid(state) -> bool:
+        search.count()
         for i in range(dim):
             buf[i] = state[i]
         return checker.collides(buf) is None
 
-    setup.setStateValidityChecker(valid)
-    info = setup.getSpaceInformation()
-    info.setStateValidityCheckingResolution(config.resolution)
-    start, goal = space.allocState(), space.allocState()
-    for i in range(dim):
-        start[i], goal[i] = float(q_start[i]), float(q_goal[i])
-    setup.setStartAndGoalStates(start, goal)
-    planner = getattr(og, config.planner, None)
-    if planner is None:
-        from dexnoma.errors import ConfigError
-
-        raise ConfigError(f"OMPL has no geometric planner {config.planner!r}; try RRTConnect")
-    setup.setPlanner(planner(info))
-    try:
-        solved = setup.solve(config.time_limit)
-        if not solved or not setup.haveExactSolutionPath():
-            return None
-        if config.simplify:
-            setup.simplifySolution(config.time_limit / 4)
-        path = setup.getSolutionPath()
-        out = np.array(
-            [[path.getState(k)[i] for i in range(dim)] for k in range(path.getStateCount())]
-        )
-    finally:
-        setup.clear()
+    with seeded_ompl(seed):
+        space = ob.RealVectorStateSpace(dim)
+        bounds = ob.RealVectorBounds(dim)
+        for i in range(dim):
+            bounds.setLow(i, float(lower[i]))
+            bounds.setHigh(i, float(upper[i]))
+        space.setBounds(bounds)
+        setup = og.SimpleSetup(space)
+        setup.setStateValidityChecker(valid)
+        info = setup.getSpaceInformation()
+        info.setStateValidityCheckingResolution(config.resolution)
+        start, goal = space.allocState(), space.allocState()
+        for i in range(dim):
+            start[i], goal[i] = float(q_start[i]), float(q_goal[i])
+        setup.setStartAndGoalStates(start, goal)
+        setup.setPlanner(planner_cls(info))
+        try:
+            solved = setup.solve(search.condition())
+            if not solved or not setup.haveExactSolutionPath():
+                return MotionResult(None, search.checks + 2, search.time_capped)
+            capped = search.time_capped
+            if config.simplify:
+                search.max_checks = config.simplify_checks
+                setup.simplifySolution(search.condition())
+                capped |= search.time_capped
+            path = setup.getSolutionPath()
+            out = np.array(
+                [[path.getState(k)[i] for i in range(dim)] for k in range(path.getStateCount())]
+            )
+        finally:
+            setup.clear()
     out[0], out[-1] = q_start, q_goal
-    return out
+    return MotionResult(out, search.checks + 2, capped)

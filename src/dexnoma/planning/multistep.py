@@ -14,6 +14,7 @@ the ``PushJob`` (the approach starts where the arm is; the previous push ends li
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -29,7 +30,8 @@ from dexnoma.planning.world import ObjectPlacement
 
 @dataclass(frozen=True)
 class MultiStepConfig:
-    """Distances in m, times in s."""
+    """Distances in m, times in s. The table path is a function of ``seed`` and the
+    query: OMPL is seeded per query and stopped after ``rrt_checks`` validity checks."""
 
     obstacle_radius: float = 0.2
     object_radius: float = 0.05
@@ -37,7 +39,9 @@ class MultiStepConfig:
     min_push: float = 0.04
     goal_tolerance: float = 0.05
     max_pushes: int = 8
-    rrt_time: float = 0.5
+    rrt_checks: int = 50000  # RRT*'s work budget: validity checks (it improves until spent)
+    simplify_checks: int = 20000
+    time_cap: float = 10.0  # safety net per stage (s), never the budget
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -63,10 +67,9 @@ def plan_table_path(
     """
     from ompl import base as ob
     from ompl import geometric as og
-    from ompl import util as ou
 
-    ou.setLogLevel(ou.LOG_ERROR)
-    ou.RNG.setSeed(int(config.seed) + 1)
+    from dexnoma.planning.ompl_seed import WorkBudget, query_seed, seeded_ompl
+
     start, goal = np.asarray(start, float)[:2], np.asarray(goal, float)[:2]
     obstacles = np.asarray(obstacles, float).reshape(-1, 2)
     clearance = config.obstacle_radius + config.object_radius
@@ -75,30 +78,40 @@ def plan_table_path(
             raise ConfigError(f"the {name} {p.tolist()} is inside an obstacle; move it")
         if (np.abs(p) > np.asarray(bounds)).any():
             raise ConfigError(f"the {name} {p.tolist()} is outside the workspace ±{bounds} m")
-    space = ob.RealVectorStateSpace(2)
-    b = ob.RealVectorBounds(2)
-    for i in range(2):
-        b.setLow(i, -float(bounds[i]))
-        b.setHigh(i, float(bounds[i]))
-    space.setBounds(b)
-    setup = og.SimpleSetup(space)
-    setup.setStateValidityChecker(lambda s: _free(np.array([s[0], s[1]]), obstacles, clearance))
-    info = setup.getSpaceInformation()
-    info.setStateValidityCheckingResolution(0.002)
-    s0, s1 = space.allocState(), space.allocState()
-    s0[0], s0[1], s1[0], s1[1] = *map(float, start), *map(float, goal)
-    setup.setStartAndGoalStates(s0, s1)
-    setup.setPlanner(og.RRTstar(info))
-    try:
-        if not setup.solve(config.rrt_time) or not setup.haveExactSolutionPath():
-            return None
-        setup.simplifySolution(config.rrt_time / 4)
-        path = setup.getSolutionPath()
-        out = np.array(
-            [[path.getState(k)[0], path.getState(k)[1]] for k in range(path.getStateCount())]
-        )
-    finally:
-        setup.clear()
+    budget = WorkBudget(config.rrt_checks, config.time_cap)
+
+    def valid(s) -> bool:
+        budget.count()
+        return _free(np.array([s[0], s[1]]), obstacles, clearance)
+
+    with seeded_ompl(query_seed(config.seed, start, goal, obstacles, clearance)):
+        space = ob.RealVectorStateSpace(2)
+        b = ob.RealVectorBounds(2)
+        for i in range(2):
+            b.setLow(i, -float(bounds[i]))
+            b.setHigh(i, float(bounds[i]))
+        space.setBounds(b)
+        setup = og.SimpleSetup(space)
+        setup.setStateValidityChecker(valid)
+        info = setup.getSpaceInformation()
+        info.setStateValidityCheckingResolution(0.002)
+        s0, s1 = space.allocState(), space.allocState()
+        s0[0], s0[1], s1[0], s1[1] = *map(float, start), *map(float, goal)
+        setup.setStartAndGoalStates(s0, s1)
+        setup.setPlanner(og.RRTstar(info))
+        try:
+            if not setup.solve(budget.condition()) or not setup.haveExactSolutionPath():
+                return None
+            budget.max_checks = config.simplify_checks
+            setup.simplifySolution(budget.condition())
+            path = setup.getSolutionPath()
+            out = np.array(
+                [[path.getState(k)[0], path.getState(k)[1]] for k in range(path.getStateCount())]
+            )
+        finally:
+            setup.clear()
+    if budget.time_capped:
+        sys.stderr.write("dexnoma: warning: the table path's planner hit its time cap\n")
     return split_path(out, config.max_push)
 
 

@@ -28,6 +28,7 @@ import numpy as np
 from dexnoma.planning.collision import CollisionChecker
 from dexnoma.planning.ik import ArmIK, IKConfig
 from dexnoma.planning.motion import MotionConfig, plan_joint_motion
+from dexnoma.planning.ompl_seed import query_seed
 from dexnoma.planning.robot import ArmConfig, build_arm_scene
 from dexnoma.planning.world import ObjectPlacement, table_direction, world_palm_pose
 from dexnoma.sim.scene import SceneConfig
@@ -88,6 +89,8 @@ class CandidatePlan:
     push: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
     retract: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
     seconds: float = 0.0
+    motion_checks: int = 0  # validity checks the approach search spent (its work)
+    time_capped: bool = False  # the approach search hit its safety-net time cap
 
     def segments(self) -> list[tuple[str, np.ndarray]]:
         return [
@@ -96,6 +99,20 @@ class CandidatePlan:
             ("push", self.push),
             ("retract", self.retract),
         ]
+
+
+def plans_digest(plans: list[CandidatePlan]) -> str:
+    """A 16-hex-digit fingerprint of plans: each one's reason and its joint waypoints
+    (float64 bytes), so two runs can show they planned exactly the same."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=8)
+    for p in plans:
+        h.update(p.reason.encode() + b"\0")
+        for _, seg in p.segments():
+            a = np.ascontiguousarray(seg, dtype=np.float64)
+            h.update(len(a).to_bytes(4, "little") + a.tobytes())
+    return h.hexdigest()
 
 
 def _line(T0: np.ndarray, offset: np.ndarray, step: float) -> np.ndarray:
@@ -139,16 +156,22 @@ class CandidatePlanner:
         pose_obj: np.ndarray,
         u_world,
         q_start: np.ndarray | None = None,
+        seed: int = 0,
     ) -> CandidatePlan:
         """Plan ``pose_obj (9 + J,)`` (object frame) for a push along ``u_world``; the
-        approach starts at ``q_start (7,)`` (default the home configuration)."""
+        approach starts at ``q_start (7,)`` (default the home configuration).
+
+        The plan is a function of ``seed`` and the query alone (the pose, the direction,
+        the start joints and the placement): OMPL is seeded from their hash, so the same
+        candidate gets the same plan whatever was planned before it."""
         t0 = time.perf_counter()
         u = table_direction(u_world)
         T_pre = world_palm_pose(pose_obj, self.placement)
         plan = CandidatePlan(False, "ok", np.asarray(pose_obj[9:], float), T_pre, u)
         q_start = self.ik.home if q_start is None else np.asarray(q_start, dtype=np.float64)
+        ompl_seed = query_seed(seed, pose_obj, u, q_start, self.placement.qpos())
         try:
-            self._plan(plan, q_start)
+            self._plan(plan, q_start, ompl_seed)
         finally:
             plan.seconds = time.perf_counter() - t0
         return plan
@@ -168,7 +191,7 @@ class CandidatePlanner:
             return np.zeros((0, 7))
         return path
 
-    def _plan(self, plan: CandidatePlan, q_start: np.ndarray) -> None:
+    def _plan(self, plan: CandidatePlan, q_start: np.ndarray, ompl_seed: int) -> None:
         c, ik, checker = self.config, self.ik, self.checker
         T_pre, u = plan.T_world_palm, plan.u_world
         flange = (T_pre @ self.T_palm_flange)[:3, 3]
@@ -204,9 +227,13 @@ class CandidatePlanner:
         )
         if hit is not None:
             return self._fail(plan, "descend_collision", hit[1])
-        approach = plan_joint_motion(checker, q_start, back[-1], ik.lower, ik.upper, c.motion)
-        if approach is None:
-            return self._fail(plan, "no_approach_path")
-        plan.approach, plan.descend, plan.push = approach, descend, push
+        motion = plan_joint_motion(
+            checker, q_start, back[-1], ik.lower, ik.upper, c.motion, seed=ompl_seed
+        )
+        plan.motion_checks, plan.time_capped = motion.checks, motion.time_capped
+        if motion.path is None:
+            detail = "time cap reached" if motion.time_capped else f"{motion.checks} checks"
+            return self._fail(plan, "no_approach_path", detail)
+        plan.approach, plan.descend, plan.push = motion.path, descend, push
         plan.retract = self._retract(T_pre, u, push[-1])
         plan.feasible, plan.reason = True, "ok"

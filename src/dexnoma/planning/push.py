@@ -150,9 +150,11 @@ class PushJob:
         placement: ObjectPlacement,
         q_start: np.ndarray | None = None,
     ) -> list[CandidatePlan]:
-        """Plan each candidate ``(N, 9 + J)`` for ``placement`` (approach from ``q_start``)."""
+        """Plan each candidate ``(N, 9 + J)`` for ``placement`` (approach from ``q_start``),
+        each seeded from this job's ``seed`` and the candidate itself."""
         self.planner.set_placement(placement)
-        return [self.planner.plan(p, u_world, q_start=q_start) for p in candidates]
+        seed = self.config.seed
+        return [self.planner.plan(p, u_world, q_start=q_start, seed=seed) for p in candidates]
 
     def timed(self, plan: CandidatePlan) -> JointTrajectory:
         c = self.config.plan

@@ -65,16 +65,25 @@ def score_terms(
         "l_goal": float(result.distance_to_target),
         "l_coll": float(bool(result.collision)),
         "l_dir": palm_direction_term(T_world_palm, u_world, palm_normal),
-        "l_fail": float(result.reason in ("toppled", "rotated", "numerical_nan")),
+        "l_fail": float(_verdict(result) in ("toppled", "rotated", "numerical_nan")),
     }
 
 
+def _verdict(result) -> str:
+    """The push's own verdict (a safety stop's ``collision`` is L_coll's business)."""
+    return getattr(result, "push_reason", "") or result.reason
+
+
 def select(scores: np.ndarray, feasible: np.ndarray) -> int | None:
-    """Index of the lowest score among ``feasible (N,)`` candidates, or ``None``."""
-    scores = np.where(np.asarray(feasible, bool), np.asarray(scores, float), np.inf)
-    if not np.isfinite(scores).any():
+    """Index of the lowest score among ``feasible (N,)`` candidates, or ``None``.
+
+    A NaN or infinite score (a roll-out that blew up) is never chosen: it counts as a
+    failed roll-out with nothing to predict from; with no finite score, ``None``."""
+    scores = np.asarray(scores, float)
+    usable = np.asarray(feasible, bool) & np.isfinite(scores)
+    if not usable.any():
         return None
-    return int(np.argmin(scores))
+    return int(np.argmin(np.where(usable, scores, np.inf)))
 
 
 def mean_terms(

@@ -27,6 +27,7 @@ REASONS = (
     "rotated",  # the object turned more than max_rotation_deg (without toppling)
     "not_moved",  # the object's centre moved less than not_moved_distance
     "off_target",  # moved, but ended farther than success_distance from the target
+    "collision",  # arm execution: the arm hit anything, or the hand the table (safety stop)
     "dropped",  # grasp: the object left the hand
     "slipped",  # grasp: the object moved more than the grasp threshold
 )

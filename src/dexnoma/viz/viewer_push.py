@@ -168,10 +168,12 @@ def load_push_view(path: Path, options: ViewOptions) -> ViewData:
         final = ex.get("final_object_pose")
         extra = push_items(path_T[:, :3, 3], traj.phases, obj_mesh, final)
         if ex:
+            gap = (run_cfg.get("reality") or {}).get("mode") == "gap"
             info["execution"] = (
                 f"{'success' if ex.get('success') else 'failure'} ({ex.get('reason')}), "
                 f"{100 * float(ex.get('distance_to_target', float('nan'))):.1f} cm from the "
-                f"target, turned {float(ex.get('rotation_deg', float('nan'))):.1f} deg"
+                f"target, turned {float(ex.get('rotation_deg', float('nan'))):.1f} deg; "
+                + ("in a gap world" if gap else "in the planning world (a prediction, not a test)")
             )
         head = "0: the executed pose; 1" if chosen is not None else "0"
         info["poses"] = (
