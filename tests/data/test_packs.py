@@ -49,6 +49,7 @@ def _partial(reference_dir, dst, unit_ids):
 
 def _recipe(folder):
     recipe = json.loads((folder / "config.json").read_text())
+    assert recipe.pop("versions")["mujoco"]  # the dataset names what made it
     recipe.pop("dexnoma_version")
     return recipe
 

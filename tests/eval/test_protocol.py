@@ -93,7 +93,9 @@ def test_tiny_run_writes_table_csv_and_reports(tiny):
     assert {(d["a"], d["b"]) for d in summary["paired_differences"]} == {("dexnoma", "fixed")}
     assert (out / "rates.csv").is_file() and (out / "paired.csv").is_file()
     assert "Paired differences" in md and "Calibration" in md and "Reality: gap" in md
-    assert json.loads((out / "config.json").read_text())["config"]["reality"]["mode"] == "gap"
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["config"]["reality"]["mode"] == "gap"
+    assert {"mujoco", "torch", "mink", "ompl", "numpy", "dexnoma"} <= set(saved["versions"])
 
 
 def test_methods_of_one_run_meet_the_same_placements_and_worlds_trial_by_trial(tiny):
