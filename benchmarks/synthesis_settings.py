@@ -102,7 +102,7 @@ def reach_fraction(folder: Path, rows: np.ndarray, units: dict, poses: dict, sam
 
 
 def measure(out: Path, objects: str, s: Setting, poses_per_unit: int, reach_sample: int):
-    from dexnoma.eval.diversity import DiversityConfig, pose_diversity
+    from dexnoma.metrics.diversity import DiversityConfig, pose_diversity
 
     config = GenerateConfig(
         directions=3,

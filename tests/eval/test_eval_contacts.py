@@ -8,7 +8,7 @@ import torch
 from eval_fixtures import fingers_down, tip_poles
 
 from dexnoma.errors import ConfigError
-from dexnoma.eval.contacts import (
+from dexnoma.metrics.contacts import (
     ContactConfig,
     any_contact_rate,
     contact_mask,

@@ -8,13 +8,13 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from dexnoma.errors import ConfigError
-from dexnoma.eval.diversity import (
+from dexnoma.geometry.rotations import matrix_to_rot6d
+from dexnoma.metrics.diversity import (
     DiversityConfig,
     entropy_bits,
     pose_diversity,
     rotation_angles,
 )
-from dexnoma.geometry.rotations import matrix_to_rot6d
 
 
 def make_poses(t, rot, q) -> np.ndarray:

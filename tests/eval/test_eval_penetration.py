@@ -8,7 +8,10 @@ import torch
 from eval_fixtures import fingers_down, tip_poles
 
 from dexnoma.errors import ConfigError
-from dexnoma.eval.penetration import (
+from dexnoma.hand.contacts import geom_corners
+from dexnoma.hand.geom_sampling import sample_geom_surface
+from dexnoma.hand.geoms import BOX, CollisionGeom, primitive_sdf
+from dexnoma.metrics.penetration import (
     PenetrationConfig,
     depth_stats,
     hand_bounds,
@@ -16,9 +19,6 @@ from dexnoma.eval.penetration import (
     penetration_depth,
     voxel_overlap_volume,
 )
-from dexnoma.hand.contacts import geom_corners
-from dexnoma.hand.geom_sampling import sample_geom_surface
-from dexnoma.hand.geoms import BOX, CollisionGeom, primitive_sdf
 
 # A hand-like box primitive (4 cm cube) whose -x face is 1 cm inside the 10 cm cube object.
 HALF = 0.02

@@ -11,8 +11,8 @@ from eval_fixtures import fingers_down, pinch
 from scipy.spatial.transform import Rotation
 
 from dexnoma.errors import ConfigError
-from dexnoma.eval.contacts import ContactConfig, link_contacts
-from dexnoma.eval.wrench import (
+from dexnoma.metrics.contacts import ContactConfig, link_contacts
+from dexnoma.metrics.wrench import (
     Q1Config,
     contact_wrenches,
     friction_cone_edges,

@@ -11,8 +11,8 @@ from dexnoma.baselines.grasp import GraspQualityConfig
 from dexnoma.baselines.methods import MethodContext, get_method
 from dexnoma.cli import build_parser
 from dexnoma.eval.config import DEFAULT_METHODS
-from dexnoma.eval.penetration import penetration_depth
 from dexnoma.generative.checkpoint import MODEL_FILE, load_model, shipped_grasp_model_path
+from dexnoma.metrics.penetration import penetration_depth
 
 
 def test_the_grasp_baseline_of_eval_is_the_learned_one():

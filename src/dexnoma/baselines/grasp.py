@@ -115,8 +115,8 @@ def grasp_quality_order(
     (``squeeze_scores``), those predicted to hold, then the planned force descending (a
     continuous value, so Q1 then orders only the grasps without a plan); then Q1
     descending, then penetration ascending."""
-    from dexnoma.eval.penetration import penetration_depth
-    from dexnoma.eval.wrench import Q1Config, hand_q1
+    from dexnoma.metrics.penetration import penetration_depth
+    from dexnoma.metrics.wrench import Q1Config, hand_q1
 
     depth = penetration_depth(hand, poses, sdf).max_depth
     q1 = hand_q1(hand, poses, sdf, Q1Config(mu=config.mu))

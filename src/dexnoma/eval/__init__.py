@@ -1,5 +1,4 @@
-"""Evaluation: the survey's grasp metrics (``dexterous-grasping-survey.txt`` §2) — penetration
-depth and volume (:mod:`.penetration`), contacts (:mod:`.contacts`), the Q1 / epsilon quality
-(:mod:`.wrench`), pose-set diversity (:mod:`.diversity`) and sampling latency
-(:mod:`.latency`). See ``docs/eval.md``.
+"""Evaluation: the paper's protocol under a reality gap (:mod:`.protocol`), its statistics
+and report, and sampling latency (:mod:`.latency`). The grasp metrics it reports live in
+:mod:`dexnoma.metrics`. See ``docs/eval.md``.
 """

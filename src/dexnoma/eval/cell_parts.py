@@ -96,10 +96,10 @@ def provenance(name: str, config, ctx) -> dict:
 def pose_metrics(hand, mesh, sdf_box: dict, candidates: np.ndarray, chosen: int) -> dict:
     """Survey §2 metrics: the chosen pose (penetration, contacts, Q1; object frame of
     ``mesh``) and the diversity of the candidate set. ``sdf_box`` caches the SDF."""
-    from dexnoma.eval.contacts import contact_stats
-    from dexnoma.eval.diversity import pose_diversity
-    from dexnoma.eval.penetration import penetration_depth
-    from dexnoma.eval.wrench import hand_q1
+    from dexnoma.metrics.contacts import contact_stats
+    from dexnoma.metrics.diversity import pose_diversity
+    from dexnoma.metrics.penetration import penetration_depth
+    from dexnoma.metrics.wrench import hand_q1
     from dexnoma.objects.sdf import ObjectSDF
 
     if "sdf" not in sdf_box:

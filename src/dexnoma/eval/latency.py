@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dexnoma.eval._inputs import integer
+from dexnoma.metrics._inputs import integer
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ As ``DexGraspBench/src/task/eval_func/base.py`` computes them (``eval.yaml`` set
   ``contact_consis``: largest minus smallest of the per-finger distances (m);
 - ``contact_num``: hand bodies with a hand–object contact with ``|d| < contact_threshold``
   (2 mm);
-- ``q1``: Ferrari–Canny Q1 (``eval.wrench.q1_quality``) of the tip bodies' contacts with
+- ``q1``: Ferrari–Canny Q1 (``metrics.wrench.q1_quality``) of the tip bodies' contacts with
   ``|d| ≤ q1_threshold`` (5 mm), one per tip (mean position and normal), with 8-edge
   pyramids at ``mu`` = 0.3 (DexGraspBench: half its 0.6 sliding friction). Ours about the
   object's centre of mass with ``ρ = length`` (DexGraspBench normalises about the contacts'
@@ -53,7 +53,7 @@ def dgb_metrics(
 
     ``length``: ρ of Q1 (m; default the largest contact distance from the centre of mass).
     """
-    from dexnoma.eval.wrench import q1_quality
+    from dexnoma.metrics.wrench import q1_quality
 
     scene.reset(data, pose)
     ho, hh = scene_contacts(scene, data, config.contact_margin)

@@ -132,7 +132,7 @@ METRIC_LABELS = (
 def grasp_metric_labels(sim, poses: np.ndarray) -> dict[str, np.ndarray]:
     """DexGraspBench's metrics (``sim/dexgraspbench_metrics.py``) per pose ``(N, D)`` in
     its scene, as labels ``dgb_<name> (N,)``; Q1's ρ is the largest distance from the
-    mesh's centre of mass to its vertices (as ``eval.wrench``)."""
+    mesh's centre of mass to its vertices (as ``metrics.wrench``)."""
     from dexnoma.sim.dexgraspbench_metrics import dgb_metrics
 
     scene = grasp_scene(sim, "dexgraspbench")

@@ -23,7 +23,7 @@ import torch
 from torch import Tensor
 
 from dexnoma.errors import ConfigError
-from dexnoma.eval._inputs import float_array, integer, pose_batch, positive
+from dexnoma.metrics._inputs import float_array, integer, pose_batch, positive
 
 
 @dataclass(frozen=True)

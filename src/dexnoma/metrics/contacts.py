@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from dexnoma.errors import ConfigError
-from dexnoma.eval._inputs import pose_batch, positive
+from dexnoma.metrics._inputs import pose_batch, positive
 
 
 @dataclass(frozen=True)

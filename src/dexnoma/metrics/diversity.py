@@ -28,8 +28,8 @@ import torch
 from scipy.cluster.vq import kmeans2
 
 from dexnoma.errors import ConfigError
-from dexnoma.eval._inputs import integer
 from dexnoma.geometry.rotations import rot6d_to_matrix
+from dexnoma.metrics._inputs import integer
 
 
 @dataclass(frozen=True)

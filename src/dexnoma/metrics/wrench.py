@@ -31,14 +31,14 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from dexnoma.errors import ConfigError
-from dexnoma.eval._inputs import float_array, integer, positive
-from dexnoma.eval.contacts import ContactConfig, link_contacts
+from dexnoma.metrics._inputs import float_array, integer, positive
+from dexnoma.metrics.contacts import ContactConfig, link_contacts
 
 
 @dataclass(frozen=True)
 class Q1Config:
     """``mu`` friction coefficient, ``num_edges`` cone edges ``k``, ``contact`` how contacts
-    are found on a hand pose (:class:`~dexnoma.eval.contacts.ContactConfig`)."""
+    are found on a hand pose (:class:`~dexnoma.metrics.contacts.ContactConfig`)."""
 
     mu: float = 0.5
     num_edges: int = 8
@@ -146,7 +146,7 @@ def object_center_and_length(sdf) -> tuple[np.ndarray, float]:
 
 
 def hand_q1(hand, pose, sdf, config: Q1Config = Q1Config(), *, center=None, length=None):
-    """Q1 per pose ``(B,)`` from the contacts of :func:`~dexnoma.eval.contacts.link_contacts`
+    """Q1 per pose ``(B,)`` from the contacts of :func:`~dexnoma.metrics.contacts.link_contacts`
     (one per link in contact), about ``center`` (default: the mesh's centre of mass) with
     ``ρ = length`` (default: the largest distance from it to a mesh vertex)."""
     if center is None or length is None:
