@@ -10,8 +10,9 @@ units (or about 15 MB) in the runner's unit order; its arrays are laid out as
 ``PACKS/manifest.json`` holds the format version, the recipe (the dataset's
 ``config.json`` less ``dexnoma_version`` and ``versions``), the recipe's number of units,
 its objects and their final train/val/test splits (``objects_planned``, ``splits``), and
-per pack its file name, SHA-256, size, counts and unit ids, plus totals. It is rewritten (atomically)
-after each pack, so a pack file not in it is an interrupted write and is overwritten.
+per pack its file name, SHA-256, size, counts and unit ids, plus totals. It is rewritten
+(atomically) after each pack, so a pack file not in it is an interrupted write and is
+overwritten.
 """
 
 from __future__ import annotations
