@@ -116,6 +116,9 @@ def test_score_is_eq3():
     assert palm_direction_term(np.eye(4), np.array([0.0, 1, 0])) == pytest.approx(0.0)
     assert select(np.array([0.5, -1.0, 0.2]), np.array([True, False, True])) == 2
     assert select(np.array([0.5]), np.array([False])) is None
+    # a roll-out that blew up (NaN or infinite score) is never chosen
+    assert select(np.array([np.nan, 0.5, -np.inf, 0.7]), np.ones(4, bool)) == 1
+    assert select(np.array([np.nan, np.inf]), np.ones(2, bool)) is None
 
 
 def test_ranking_orders_a_good_push_above_a_bad_one(push_job, spatula):
@@ -157,3 +160,28 @@ def test_execution_video_records_frames_with_markers(tmp_path, push_job, box_pla
     # the red disc is drawn on the table: some clearly red pixels
     f = frames[0].astype(int)
     assert ((f[..., 0] > 120) & (f[..., 1] < 90) & (f[..., 2] < 90)).sum() > 50
+
+
+def test_an_arm_driven_into_the_table_is_stopped_as_a_collision(push_job, box_plan):
+    """The safety-stop rule: the same push with the shoulder pitched down, so that the
+    hand drags on the table, fails with reason ``collision`` and keeps its own verdict in
+    ``push_reason``; without the rule it is judged as before."""
+    from dataclasses import replace
+
+    from dexnoma.planning.execute import SAFETY_COLLISIONS, ExecuteConfig, execute
+
+    plan, traj = box_plan
+    clean = execute(push_job.scene, traj, ObjectPlacement(), plan.u_world)
+    assert clean.success and clean.reason == clean.push_reason == "ok"
+    a, b = traj.phase("push")
+    arm = traj.arm.copy()
+    arm[a:, 1] += np.linspace(0.0, 0.25, len(arm) - a)  # joint 2 pitches the hand down
+    dragged = replace(traj, arm=arm)
+    hit = execute(push_job.scene, dragged, ObjectPlacement(), plan.u_world)
+    assert set(hit.collisions) & SAFETY_COLLISIONS
+    assert hit.reason == "collision" and not hit.success
+    blind = execute(
+        push_job.scene, dragged, ObjectPlacement(), plan.u_world, ExecuteConfig(safety_stop=False)
+    )
+    assert blind.reason == blind.push_reason == hit.push_reason != "collision"
+    assert blind.collisions == hit.collisions
