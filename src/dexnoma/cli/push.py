@@ -12,7 +12,9 @@ joint trajectory, ``docs/deploy.md``; ``plan_NN.json`` per push when multi-step)
 ``--reality gap`` (single pushes): sampling, planning and ranking see a perceived copy of
 the mesh (``objects/perceive.py``) and the push executes on the true mesh, displaced by a
 placement error (±1 cm, ±5°) and in perturbed physics (``sim/reality.py``), all drawn from
-``--seed``; ``config.json`` records the draw. ``nominal`` (default): no gap.
+``--seed``; ``config.json`` records the draw. ``nominal`` (default): no gap, so the push
+executes in the very world and placement that ranked it: the result is the planning
+world's own prediction, not a test, and the summary says so (``execution_world``).
 """
 
 from __future__ import annotations
