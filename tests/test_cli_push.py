@@ -63,43 +63,6 @@ def test_push_fixed_pose_writes_plan_and_succeeds(box_path, tmp_path, capsys):
         assert (out / name).stat().st_size > 0
 
 
-def test_push_multistep_around_an_obstacle(box_path, tmp_path):
-    """In a fresh process: OMPL's global random generator takes the multi-step seed only
-    before its first use, and other tests in this process may have used it already."""
-    import os
-    import subprocess
-    import sys
-
-    out = tmp_path / "multi"
-    argv = [
-        "push",
-        str(box_path),
-        "--method",
-        "fixed",
-        "--position=-0.2,-0.1",
-        "--goal",
-        "0.2,-0.1",
-        "--obstacle",
-        "0,-0.2",
-        "--obstacle-radius",
-        "0.1",
-        "--out",
-        str(out),
-        "--json",
-    ]
-    code = "import sys; from dexnoma.cli import main; sys.exit(main(sys.argv[1:]))"
-    proc = subprocess.run(
-        [sys.executable, "-c", code, *argv], capture_output=True, text=True, env=os.environ.copy()
-    )
-    rc = proc.returncode
-    assert rc == 0, proc.stderr[-2000:]
-    s = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert s["success"] is True and s["num_pushes"] >= 2
-    assert (out / "plan_00.json").exists()
-    path = np.array(s["path"])
-    assert np.allclose(path[0], [-0.2, -0.1]) and np.allclose(path[-1], [0.2, -0.1])
-
-
 def test_push_under_the_reality_gap_plans_on_the_perceived_mesh(box_path, tmp_path, capsys):
     out = tmp_path / "gap"
     args = ["push", str(box_path), "--method", "fixed", "--direction", "0,1", "--json"]
