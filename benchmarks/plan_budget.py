@@ -40,7 +40,7 @@ def main() -> None:
     from dexnoma.planning.push import PushJob, PushJobConfig
     from dexnoma.planning.world import ObjectPlacement
 
-    unbounded = MotionConfig(max_checks=10**7, time_cap=120.0)
+    unbounded = MotionConfig(max_checks=10**7, time_cap=120.0)  # the simplifier as shipped
     config = PushJobConfig(plan=replace(PlanConfig(), motion=unbounded), seed=args.seed)
     u = np.array([1.0, 0.0, 0.0])
     folder = tempfile.mkdtemp(prefix="plan_budget_")
@@ -56,7 +56,7 @@ def main() -> None:
         seconds.append((time.perf_counter() - t0, job.planner.checker.checks - checks0))
         for p in plans:
             if p.reason == "ok":
-                solved.append(p.motion_checks)
+                solved.append(p.search_checks)
             elif p.reason == "no_approach_path":
                 failed += 1
         print(f"{obj['file']}: {sum(p.feasible for p in plans)}/{len(plans)} feasible")
@@ -67,6 +67,7 @@ def main() -> None:
     print(f"checks to solution: median {q[0]:.0f}, p90 {q[1]:.0f}, p99 {q[2]:.0f}, max {c.max()}")
     t, n = map(sum, zip(*seconds, strict=True))
     print(f"planning wall time per collision check (all stages): {1e6 * t / n:.1f} us")
+    print("(checks of the search only; the simplifier spends up to its own budget after it)")
     for b in (500, 1000, 2000, 4000, 6000, 10000, 20000, 50000):
         print(f"budget {b:>6}: {np.sum(c <= b)}/{reached} approach searches solved")
 

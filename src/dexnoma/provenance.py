@@ -3,9 +3,9 @@
     versions()   # {"dexnoma": "0.1.0", "mujoco": "4.2.0", ..., "git_commit": "243e5cd…"}
 
 Package versions come from the installed distributions' metadata (nothing is imported);
-``git_commit`` is the commit of the checkout the ``dexnoma`` package runs from, with
-``git_dirty`` when its tracked files differ from it, and both are absent for an installed
-wheel (no checkout). Computed once per process.
+``git_commit`` is the commit of the checkout the ``dexnoma`` package runs from (its
+``__init__.py`` is a tracked file there), with ``git_dirty`` when its tracked files differ
+from it; both are absent for an installed wheel. Computed once per process.
 """
 
 from __future__ import annotations
@@ -38,8 +38,9 @@ def _versions() -> tuple[tuple[str, str | bool], ...]:
         except metadata.PackageNotFoundError:
             out[name] = "not installed"
     package_dir = Path(__file__).resolve().parent
-    top = _git(package_dir, "rev-parse", "--show-toplevel")
-    if top and (Path(top) / "pyproject.toml").is_file() and package_dir.is_relative_to(top):
+    # a checkout's own source, not a wheel installed into a venv inside some checkout
+    tracked = _git(package_dir, "ls-files", "--error-unmatch", "__init__.py") is not None
+    if tracked:
         commit = _git(package_dir, "rev-parse", "HEAD")
         if commit:
             out["git_commit"] = commit

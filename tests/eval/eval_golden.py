@@ -2,7 +2,7 @@
 
     python tests/eval/eval_golden.py      # re-record tests/eval/data/golden_nominal_fixed.json
 
-The case: ``fixed`` (one fixed pose: it plans and rolls out, samples no model) on two
+The case: ``fixed`` (one fixed pose: it plans and rolls out, samples no model) on three
 built-in objects, two directions, three trials each, under ``--reality nominal``. The file
 names the versions it was recorded with. A test compares the *decisions* exactly (the
 chosen candidate, feasibility, the infeasibility reasons, the trial placements) and each
@@ -20,7 +20,7 @@ import tempfile
 from pathlib import Path
 
 GOLDEN = Path(__file__).parent / "data" / "golden_nominal_fixed.json"
-OBJECTS = "procedural:2:100"
+OBJECTS = "procedural:3:100"
 ROTATION_MARGIN_DEG = 3.0
 DISTANCE_MARGIN = 0.005
 TILT_MARGIN_DEG = 3.0

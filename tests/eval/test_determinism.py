@@ -95,13 +95,14 @@ def test_a_query_plans_the_same_whatever_was_planned_before(menagerie_root):
     u_b, u_a = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     pose = spatula_pose(hand, points, u_b)
     alone = planner.plan(pose, u_b, seed=5)
-    planner.plan(spatula_pose(hand, points, u_a), u_a, seed=5)
+    between = planner.plan(spatula_pose(hand, points, u_a), u_a, seed=5)
     after = planner.plan(pose, u_b, seed=5)
     other = planner.plan(pose, u_b, seed=6)
+    assert between.search_checks > 0  # it drew from OMPL's generators too
     assert alone.feasible and after.feasible and other.feasible
     assert np.array_equal(alone.approach, after.approach)
-    assert alone.motion_checks == after.motion_checks > 0
-    assert other.motion_checks != alone.motion_checks  # another stream, another search
+    assert alone.search_checks == after.search_checks > 0
+    assert other.search_checks != alone.search_checks  # another stream, another search
 
 
 def test_the_multistep_example_is_the_same_every_run_and_reaches_its_goal(menagerie_root, tmp_path):

@@ -195,7 +195,7 @@ def test_nominal_protocol_makes_the_decisions_of_its_golden_records(menagerie_ro
     assert all(r["reality"] == "nominal" and "world" not in r["trials"][0] for r in result.records)
     got = decisions(result.records)
     want = golden["records"]
-    assert len(got) == len(want) == 4
+    assert len(got) == len(want) == 6
     compared = 0
     for g, w in zip(got, want, strict=True):
         gt, wt = g.pop("trials"), w.pop("trials")
@@ -203,7 +203,7 @@ def test_nominal_protocol_makes_the_decisions_of_its_golden_records(menagerie_ro
         for a, b in zip(gt, wt, strict=True):
             assert a["placement"] == b["placement"]  # the draws are numpy's, exact
             assert a["distance_to_target"] == pytest.approx(b["distance_to_target"], abs=0.01)
-            assert a["rotation_deg"] == pytest.approx(b["rotation_deg"], abs=10.0)
+            assert a["rotation_deg"] == pytest.approx(b["rotation_deg"], abs=5.0)
             if not borderline(b, ExecuteConfig()):
                 assert (a["success"], a["reason"]) == (b["success"], b["reason"])
                 compared += 1
@@ -322,3 +322,27 @@ def test_eval_cli_names_the_corrupt_line_and_exits_2(tmp_path, capsys):
     rc = main(["eval", *TINY, "--out", str(out)])
     err = capsys.readouterr().err
     assert rc == 2 and "line 1 is not a valid record" in err and "Traceback" not in err
+
+
+def test_a_complete_but_garbled_last_line_is_corrupt_not_torn(tmp_path):
+    log = tmp_path / "results.jsonl"
+    log.write_text(_log_line("a", 0) + "{garbled\n")
+    with pytest.raises(ConfigError, match="line 2 is not a valid record"):
+        ResultLog(log).load()
+
+
+def test_a_folder_of_the_earlier_trial_rules_is_refused(tmp_path):
+    """Trials made before deterministic planning and the safety stop do not mix with new
+    ones: such a folder is refused with a one-line error naming the fix."""
+    config = ProtocolConfig(methods=("fixed",), directions=1, trials=2, n=16, workers=1)
+    key = json.loads(json.dumps(config.resume_key()))
+    del key["trial_rules"]  # what a folder of an earlier dexnoma holds
+    (tmp_path / "config.json").write_text(json.dumps({"resume_key": key}))
+    (tmp_path / "results.jsonl").write_text(_log_line("box_000", 0))
+    with pytest.raises(ConfigError, match="trial_rules 1; now 2.*new --out"):
+        run_protocol("procedural:1:100", tmp_path, config, compute=False)
+
+
+def test_report_only_and_recompute_corrupt_together_are_refused(tmp_path, capsys):
+    rc = main(["eval", *TINY, "--out", str(tmp_path), "--report-only", "--recompute-corrupt"])
+    assert rc == 2 and "drop one" in capsys.readouterr().err

@@ -121,6 +121,25 @@ def test_score_is_eq3():
     assert select(np.array([np.nan, np.inf]), np.ones(2, bool)) is None
 
 
+def test_l_fail_reads_the_push_verdict_under_a_safety_stop():
+    """A stopped push that also toppled still fails Eq. 3's L_fail; one that would have
+    succeeded does not (its collision is L_coll's)."""
+    from types import SimpleNamespace
+
+    from dexnoma.ranking.score import score_terms
+
+    def result(reason, push_reason):
+        return SimpleNamespace(
+            distance_to_target=0.01, collision=True, reason=reason, push_reason=push_reason
+        )
+
+    u = np.array([1.0, 0.0, 0.0])
+    toppled = score_terms(result("collision", "toppled"), np.eye(4), u)
+    fine = score_terms(result("collision", "ok"), np.eye(4), u)
+    assert toppled["l_fail"] == 1.0 and fine["l_fail"] == 0.0
+    assert toppled["l_coll"] == fine["l_coll"] == 1.0
+
+
 def test_ranking_orders_a_good_push_above_a_bad_one(push_job, spatula):
     u = np.array([1.0, 0.0, 0.0])
     good = spatula(u)

@@ -95,6 +95,8 @@ def run(args) -> int:
     from dexnoma.eval.report import write_report
     from dexnoma.sim.reality import RealityGap
 
+    if args.report_only and args.recompute_corrupt:
+        raise ConfigError("--recompute-corrupt re-runs cells and --report-only runs none; drop one")
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
     try:
         x, y = (float(v) for v in args.position.split(","))

@@ -31,7 +31,7 @@ from dexnoma.provenance import versions
 
 def run_recipe(objects_spec: str, config: GenerateConfig) -> dict:
     """The recipe of a run as ``config.json`` records it (JSON values, less
-    ``dexnoma_version``)."""
+    ``dexnoma_version`` and ``versions``, which record what made it)."""
     recipe = {"objects": str(objects_spec), "generator_version": generator_version(config.task)}
     return json.loads(json.dumps({**recipe, **config.to_dict()}))
 

@@ -93,11 +93,13 @@ class ProtocolConfig:
         rank_config(self.rank)
 
     def resume_key(self) -> dict:
-        """The settings a report folder is bound to (methods and objects may be added)."""
+        """The settings a report folder is bound to (methods and objects may be added),
+        and the version of the rules its trials were made under (``TRIAL_RULES``)."""
         d = asdict(self)
         for k in ("methods", "data", "workers", "frames", "metrics"):
             d.pop(k)
         d["nominal"] = list(d["nominal"])
+        d["trial_rules"] = TRIAL_RULES
         return d
 
     def to_dict(self) -> dict:
@@ -105,6 +107,10 @@ class ProtocolConfig:
         d["methods"] = list(self.methods)
         d["nominal"] = list(self.nominal)
         return d
+
+
+# 2: planning seeded per query and bounded by work, collisions stop a trial (1: before)
+TRIAL_RULES = 2
 
 
 def direction_vectors(k: int) -> list[np.ndarray]:

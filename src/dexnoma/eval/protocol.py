@@ -84,7 +84,7 @@ class ResultLog:
     """``results.jsonl``: one record per line, appended with fsync.
 
     Opening it never drops a line silently. A torn last line (a crash mid-write: no
-    newline, or not a record) is removed and reported; its cell runs again. A corrupt
+    newline) is removed and reported; its cell runs again. A corrupt
     line anywhere else stops the run with its file and line number, unless
     ``recompute_corrupt``: then such lines move to ``results.jsonl.corrupt`` (kept for
     inspection), are reported, and the cells they held run again."""
@@ -100,11 +100,11 @@ class ResultLog:
         records, good, corrupt = {}, [], []
         for number, line in enumerate(lines, 1):
             rec = _parse_record(line)
-            last = number == len(lines)
-            if rec is not None and line.endswith("\n"):
+            torn = number == len(lines) and not line.endswith("\n")  # append writes the newline
+            if rec is not None and not torn:
                 records[cell_key(rec)] = rec
                 good.append(line)
-            elif last:
+            elif torn:
                 warn(f"{self.path}: removed a torn last line ({len(line)} bytes, line "
                      f"{number}: a run stopped mid-write); its cell runs again")  # fmt: skip
             else:
@@ -154,8 +154,15 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
         new = json.loads(json.dumps(config.resume_key()))
         if old is not None:
             old.setdefault("clearance", False)  # reports from before the step used raw samples
+            old.setdefault("trial_rules", 1)  # before deterministic planning and safety stops
             if old.get("grasp_model") is None:  # no grasp-model cells yet: they may be added
                 old["grasp_model"] = new.get("grasp_model")
+        if old is not None and old["trial_rules"] != new["trial_rules"]:
+            raise ConfigError(
+                f"{out} holds trials made under the rules of an earlier dexnoma (trial_rules "
+                f"{old['trial_rules']}; now {new['trial_rules']}: planning seeded and bounded by "
+                "work, collisions fail a trial); use a new --out folder"
+            )
         if old is not None and old != new:
             diff = ", ".join(
                 f"{k} {old.get(k)!r} → {v!r}" for k, v in new.items() if old.get(k) != v

@@ -204,8 +204,8 @@ def execute(
             success_distance=cfg.success_distance,
         )
     push_reason = reason
-    if cfg.safety_stop and collisions & SAFETY_COLLISIONS and trouble is None:
-        reason = "collision"
+    if cfg.safety_stop and collisions & SAFETY_COLLISIONS and not reason.startswith("numerical"):
+        reason = "collision"  # a numerical failure stays one: the state itself is not to trust
     return ExecutionResult(
         success=reason == "ok",
         reason=reason,

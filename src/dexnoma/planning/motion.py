@@ -1,9 +1,10 @@
 """Collision-free joint-space motions with OMPL (RRT-Connect + path simplification).
 
     result = plan_joint_motion(checker, q_start, q_goal, lower, upper, MotionConfig(), seed=7)
-    result.path          # (K, 7) waypoints from q_start to q_goal, or None
-    result.checks        # validity checks spent (search + simplification)
-    result.time_capped   # True if the safety-net time cap ended it (then not reproducible)
+    result.path            # (K, 7) waypoints from q_start to q_goal, or None
+    result.search_checks   # validity checks the search spent (its budget: max_checks)
+    result.simplify_checks # those the simplifier spent (simplify_checks)
+    result.time_capped     # True if the safety-net time cap ended it (then not reproducible)
 
 The state space is the arm's 7 joint angles within their limits; a state is valid when
 ``checker.collides(q)`` is ``None``. OMPL checks each motion at ``resolution`` (a fraction
@@ -47,10 +48,12 @@ class MotionConfig:
 
 @dataclass
 class MotionResult:
-    """A path ``(K, 7)`` or ``None``, the checks spent, and whether the time cap fired."""
+    """A path ``(K, 7)`` or ``None``, the validity checks the search and the simplifier
+    spent (the start and goal checks not counted), and whether the time cap fired."""
 
     path: np.ndarray | None
-    checks: int = 0
+    search_checks: int = 0
+    simplify_checks: int = 0
     time_capped: bool = False
 
 
@@ -71,7 +74,7 @@ def plan_joint_motion(
     q_start = np.asarray(q_start, dtype=np.float64)
     q_goal = np.asarray(q_goal, dtype=np.float64)
     if checker.collides(q_start) is not None or checker.collides(q_goal) is not None:
-        return MotionResult(None, 2)
+        return MotionResult(None)
     planner_cls = getattr(og, config.planner, None)
     if planner_cls is None:
         raise ConfigError(f"OMPL has no geometric planner {config.planner!r}; try RRTConnect")
@@ -103,13 +106,14 @@ def plan_joint_motion(
         setup.setPlanner(planner_cls(info))
         try:
             solved = setup.solve(search.condition())
+            result = MotionResult(None, search.checks, time_capped=search.time_capped)
             if not solved or not setup.haveExactSolutionPath():
-                return MotionResult(None, search.checks + 2, search.time_capped)
-            capped = search.time_capped
+                return result
             if config.simplify:
                 search.max_checks = config.simplify_checks
                 setup.simplifySolution(search.condition())
-                capped |= search.time_capped
+                result.simplify_checks = search.checks - result.search_checks
+                result.time_capped |= search.time_capped
             path = setup.getSolutionPath()
             out = np.array(
                 [[path.getState(k)[i] for i in range(dim)] for k in range(path.getStateCount())]
@@ -117,4 +121,5 @@ def plan_joint_motion(
         finally:
             setup.clear()
     out[0], out[-1] = q_start, q_goal
-    return MotionResult(out, search.checks + 2, capped)
+    result.path = out
+    return result

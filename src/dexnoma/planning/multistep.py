@@ -14,7 +14,6 @@ the ``PushJob`` (the approach starts where the arm is; the previous push ends li
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -65,6 +64,11 @@ def plan_table_path(
 
     ``bounds``: half-extents (x, y) of the workspace rectangle centred at the origin.
     """
+    return _table_path(start, goal, obstacles, config, bounds)[0]
+
+
+def _table_path(start, goal, obstacles, config: MultiStepConfig, bounds):
+    """``plan_table_path``'s path and whether its search hit the safety-net time cap."""
     from ompl import base as ob
     from ompl import geometric as og
 
@@ -101,7 +105,7 @@ def plan_table_path(
         setup.setPlanner(og.RRTstar(info))
         try:
             if not setup.solve(budget.condition()) or not setup.haveExactSolutionPath():
-                return None
+                return None, budget.time_capped
             budget.max_checks = config.simplify_checks
             setup.simplifySolution(budget.condition())
             path = setup.getSolutionPath()
@@ -110,9 +114,7 @@ def plan_table_path(
             )
         finally:
             setup.clear()
-    if budget.time_capped:
-        sys.stderr.write("dexnoma: warning: the table path's planner hit its time cap\n")
-    return split_path(out, config.max_push)
+    return split_path(out, config.max_push), budget.time_capped
 
 
 def split_path(path: np.ndarray, max_len: float) -> np.ndarray:
@@ -133,6 +135,7 @@ class MultiStepResult:
     positions: list[np.ndarray] = field(default_factory=list)
     reached: bool = False
     reason: str = ""
+    path_time_capped: bool = False  # the table path's search hit its safety-net time cap
     final_distance: float = float("nan")
     seconds: float = 0.0
 
@@ -143,6 +146,7 @@ class MultiStepResult:
             "num_pushes": len(self.pushes),
             "final_distance_to_goal": round(self.final_distance, 4),
             "path": np.round(self.path, 4).tolist(),
+            "path_time_capped": self.path_time_capped,
             "object_positions": [np.round(p, 4).tolist() for p in self.positions],
             "pushes": [p.summary() for p in self.pushes],
             "seconds": round(self.seconds, 3),
@@ -165,10 +169,11 @@ def run_multistep(
     config = MultiStepConfig() if config is None else config
     t0 = time.perf_counter()
     goal = np.asarray(goal, float)[:2]
-    path = plan_table_path(
+    path, capped = _table_path(
         np.array([start.x, start.y]), goal, obstacles, config, job.config.arm.workspace
     )
     result = MultiStepResult(path=np.zeros((0, 2)) if path is None else path)
+    result.path_time_capped = capped
     if path is None:
         result.reason = "no_path"
         return result
@@ -199,6 +204,9 @@ def run_multistep(
         if outcome.chosen is None:
             result.reason = "no_feasible_pose"
             break
+        if outcome.execution is not None and outcome.execution.reason == "collision":
+            result.reason = "collision"  # the robot's safety stop ends the run
+            break
         now = data.qpos[scene.object_qpos : scene.object_qpos + 2]
         if waypoint < len(path) - 1 and np.linalg.norm(path[waypoint] - now) < config.min_push:
             waypoint += 1
@@ -207,7 +215,8 @@ def run_multistep(
     if not result.positions or np.any(result.positions[-1] != xy):
         result.positions.append(xy)
     result.final_distance = float(np.linalg.norm(goal - xy))
-    result.reached = result.final_distance <= config.goal_tolerance
+    stopped = result.reason == "collision"
+    result.reached = result.final_distance <= config.goal_tolerance and not stopped
     if result.reached:
         result.reason = "ok"
     elif not result.reason:

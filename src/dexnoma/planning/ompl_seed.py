@@ -40,7 +40,7 @@ def query_seed(seed: int, *parts) -> int:
     h.update(int(seed).to_bytes(8, "little", signed=True))
     for p in parts:
         a = np.ascontiguousarray(np.asarray(p, dtype=np.float64))
-        h.update(len(a.shape).to_bytes(1, "little"))
+        h.update(np.asarray(a.shape, dtype=np.int64).tobytes() + b"|")
         h.update(a.tobytes())
     return 1 + int.from_bytes(h.digest(), "little") % (_SEED_MAX - 1)
 
@@ -59,7 +59,8 @@ def seeded_ompl(seed: int) -> Iterator[None]:
             ou.RNG.setSeed(int(seed))
         finally:
             ou.setLogLevel(level)
-        ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+        if level.value < ou.LogLevel.LOG_ERROR.value:  # errors only, unless quieter already
+            ou.setLogLevel(ou.LogLevel.LOG_ERROR)
         try:
             yield
         finally:
@@ -72,7 +73,9 @@ class WorkBudget:
 
     def __init__(self, max_checks: int, time_cap: float):
         if max_checks < 1:
-            raise ValueError(f"a work budget needs at least one check, not {max_checks}")
+            from dexnoma.errors import ConfigError
+
+            raise ConfigError(f"a planner's check budget must be >= 1, not {max_checks}")
         self.max_checks = int(max_checks)
         self.time_cap = float(time_cap)
         self.checks = 0

@@ -89,7 +89,7 @@ class CandidatePlan:
     push: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
     retract: np.ndarray = field(default_factory=lambda: np.zeros((0, 7)))
     seconds: float = 0.0
-    motion_checks: int = 0  # validity checks the approach search spent (its work)
+    search_checks: int = 0  # validity checks the approach search spent (its work budget)
     time_capped: bool = False  # the approach search hit its safety-net time cap
 
     def segments(self) -> list[tuple[str, np.ndarray]]:
@@ -230,9 +230,9 @@ class CandidatePlanner:
         motion = plan_joint_motion(
             checker, q_start, back[-1], ik.lower, ik.upper, c.motion, seed=ompl_seed
         )
-        plan.motion_checks, plan.time_capped = motion.checks, motion.time_capped
+        plan.search_checks, plan.time_capped = motion.search_checks, motion.time_capped
         if motion.path is None:
-            detail = "time cap reached" if motion.time_capped else f"{motion.checks} checks"
+            detail = "time cap reached" if motion.time_capped else f"{motion.search_checks} checks"
             return self._fail(plan, "no_approach_path", detail)
         plan.approach, plan.descend, plan.push = motion.path, descend, push
         plan.retract = self._retract(T_pre, u, push[-1])
