@@ -9,7 +9,10 @@ chosen candidate, feasibility, the infeasibility reasons, the trial placements) 
 trial's verdict only where the recorded figures are clear of the verdict's thresholds: a
 rotation within ``ROTATION_MARGIN_DEG`` of its 45° bound or a distance within
 ``DISTANCE_MARGIN`` of its 3 cm bound flips between physics builds (MuJoCo 4.1 → 4.2 moved
-one such trial from 44.9° to past 45°), and such trials are reported, not compared.
+one such trial from 44.9° to past 45°), and such trials are reported, not compared. The
+figures (distance, rotation) are compared, within 5 mm and 3°, for the trials that slid;
+those of a toppled or spun object are not (MuJoCo 4.1 and 4.2 agree on the topple and put
+the object 1–4 cm apart).
 """
 
 from __future__ import annotations
@@ -29,6 +32,9 @@ DECISION_KEYS = (
     "num_candidates", "infeasible_reasons", "seed",
 )  # fmt: skip
 TRIAL_KEYS = ("placement", "success", "reason", "distance_to_target", "rotation_deg", "tilt_deg")
+# verdicts whose figures are chaotic: where a toppled or spun object ends differs by
+# centimetres between MuJoCo 4.1 and 4.2 (the verdict does not)
+CHAOTIC = ("toppled", "rotated")
 
 
 def golden_config():

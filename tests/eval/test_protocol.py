@@ -184,8 +184,9 @@ def test_nominal_protocol_makes_the_decisions_of_its_golden_records(menagerie_ro
     """``--reality nominal`` against records that name the versions they were made with
     (tests/eval/eval_golden.py): the decisions exactly, each trial's verdict where its figures
     are clear of the verdict's thresholds (a borderline one may flip with a physics build),
-    and the figures themselves loosely."""
-    from eval_golden import GOLDEN, OBJECTS, borderline, decisions, golden_config
+    and the figures of the trials that slid (not those that toppled or turned over, whose
+    end varies by centimetres between builds) within 5 mm and 3°."""
+    from eval_golden import CHAOTIC, GOLDEN, OBJECTS, borderline, decisions, golden_config
 
     from dexnoma.planning.execute import ExecuteConfig
 
@@ -202,8 +203,9 @@ def test_nominal_protocol_makes_the_decisions_of_its_golden_records(menagerie_ro
         assert g == w  # chosen candidate, feasibility, reasons, seeds
         for a, b in zip(gt, wt, strict=True):
             assert a["placement"] == b["placement"]  # the draws are numpy's, exact
-            assert a["distance_to_target"] == pytest.approx(b["distance_to_target"], abs=0.01)
-            assert a["rotation_deg"] == pytest.approx(b["rotation_deg"], abs=5.0)
+            if b["reason"] not in CHAOTIC:  # a slide's end is stable, a tumble's is not
+                assert a["distance_to_target"] == pytest.approx(b["distance_to_target"], abs=5e-3)
+                assert a["rotation_deg"] == pytest.approx(b["rotation_deg"], abs=3.0)
             if not borderline(b, ExecuteConfig()):
                 assert (a["success"], a["reason"]) == (b["success"], b["reason"])
                 compared += 1
