@@ -348,3 +348,18 @@ def test_a_folder_of_the_earlier_trial_rules_is_refused(tmp_path):
 def test_report_only_and_recompute_corrupt_together_are_refused(tmp_path, capsys):
     rc = main(["eval", *TINY, "--out", str(tmp_path), "--report-only", "--recompute-corrupt"])
     assert rc == 2 and "drop one" in capsys.readouterr().err
+
+
+def test_how_the_trials_ended_counts_the_safety_stops_that_changed_a_verdict():
+    from types import SimpleNamespace
+
+    from dexnoma.eval.tables import failure_reasons
+
+    trials = [
+        {"reason": "ok"},
+        {"reason": "collision", "push_reason": "ok"},  # the rule turned a success into a stop
+        {"reason": "collision", "push_reason": "toppled"},
+    ]
+    record = {"method": "dexnoma", "trials": trials, "num_trials": 3, "error": None}
+    counts = failure_reasons(SimpleNamespace(records=[record]))["dexnoma"]
+    assert counts == {"ok": 1, "collision": 2, "collision, push ok": 1}

@@ -134,7 +134,9 @@ def method_metrics(result) -> dict[str, dict]:
 
 
 def failure_reasons(result) -> dict[str, dict[str, int]]:
-    """Per method: how the trials ended (``ok``, ``toppled``, ..., ``infeasible``)."""
+    """Per method: how the trials ended (``ok``, ``toppled``, ..., ``infeasible``); for the
+    safety stops also ``collision, push ok``: those whose push alone would have succeeded
+    (what the rule that a collision fails a trial changed)."""
     out: dict[str, dict[str, int]] = {}
     for r in result.records:
         counts = out.setdefault(r["method"], {})
@@ -143,6 +145,8 @@ def failure_reasons(result) -> dict[str, dict[str, int]]:
             continue
         for t in r["trials"]:
             counts[t["reason"]] = counts.get(t["reason"], 0) + 1
+            if t["reason"] == "collision" and t.get("push_reason") == "ok":
+                counts["collision, push ok"] = counts.get("collision, push ok", 0) + 1
     return out
 
 
