@@ -114,6 +114,16 @@ def test_pinch_holds_under_our_tests_and_open_fingers_fail(pinch):
     assert not f_open.success and f_open.reason == "slipped" and f_open.displacement > 0.05
 
 
+def test_dexgraspbench_scene_damps_the_fingers_linearly_only(dgb_scene):
+    """MuJoCo 4's joint damping is a vector (linear + two higher-order terms); the
+    reference's hand XML sets the linear term alone, and so must the scene."""
+    m = dgb_scene.model
+    hand = [m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in range(m.nu)]
+    assert len(hand) >= 16
+    np.testing.assert_allclose(m.dof_damping[hand], 0.1)
+    assert not m.dof_dampingpoly.any()
+
+
 def test_pinch_holds_under_dexgraspbench_and_open_fingers_fail(pinch, dgb_scene):
     _, pose, open_pose = pinch
     data = dgb_scene.make_data()

@@ -167,7 +167,9 @@ def build_dgb_scene(
         geom.solref[:2] = [0.005, 1.0]
         geom.solimp[:3] = [0.5, 0.99, 0.0001]
     for joint in hand_mj.joints:
-        joint.damping[:] = config.joint_damping
+        # MuJoCo 4's damping is [linear, two higher-order terms] (compiled to dof_damping
+        # and dof_dampingpoly): DexGraspBench's hand XML sets the linear one only
+        joint.damping[:] = [config.joint_damping, 0.0, 0.0]
     for body in hand_mj.bodies:
         body.gravcomp = 1.0 if config.gravity else 0.0
     for act in hand_mj.actuators:
