@@ -170,9 +170,16 @@ def test_validate_grasp_with_the_dexgraspbench_protocol(tmp_path, capsys, menage
     assert main(argv + ["--protocol", "dexgraspbench", "--workers", "1"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["protocol"] == "dexgraspbench" and summary["task"] == "grasp"
+    assert summary["pregrasp_rule"] == "dexnoma"  # every grasp summary names its rule
     assert summary["success_rate"] == 0.5 and summary["failure_reasons"] == {"slipped": 1}
     assert summary["mean_q1_success"] > 0 and summary["mean_penetration"] < 1e-3
     labels = load_poses(out).labels
     assert labels["success"].tolist() == [True, False]
     assert labels["dgb_contact_num"].tolist()[0] == 3 and labels["dgb_q1"][1] == 0.0
     assert load_poses(out).config["validate"]["grasp_protocol"] == "dexgraspbench"
+    # DexGraspBench's baseline-branch rule, named in the summary and saved with the labels
+    assert main(argv + ["--protocol", "dexgraspbench", "--pregrasp-rule", "baseline"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["pregrasp_rule"] == "baseline"
+    saved = load_poses(out).config["validate"]["dexgraspbench"]
+    assert saved["pregrasp_rule"] == "baseline"

@@ -182,3 +182,25 @@ def test_validate_api_runs_either_protocol_and_rejects_an_unknown_one(pinch):
     bad = ObjectSim.from_mesh(box, [box], ValidateConfig(grasp_protocol="graspit"))
     with pytest.raises(ConfigError, match="unknown grasp protocol 'graspit'; valid: dexnoma"):
         validate(bad, poses, None, "grasp")
+
+
+def test_the_baseline_pregrasp_rule_scales_the_joints(pinch, dgb_scene):
+    """DexGraspBench's baseline branch: pre-grasp 0.9 q and squeeze 1.1 q (the wrist kept);
+    dexnoma's rule squeezes along the path it opened (squeeze = 2 grasp − pre-grasp)."""
+    from dataclasses import replace
+
+    from dexnoma.errors import ConfigError
+    from dexnoma.sim.dexgraspbench import DexGraspBenchConfig, grasp_stages
+
+    _, pose, _ = pinch
+    data = dgb_scene.make_data()
+    base = DexGraspBenchConfig(pregrasp_rule="baseline")
+    pre, grasp, squeeze = grasp_stages(dgb_scene, data, pose, base)
+    np.testing.assert_allclose(pre[9:], 0.9 * pose[9:])
+    np.testing.assert_allclose(squeeze[9:], 1.1 * pose[9:])
+    assert (pre[:9] == pose[:9]).all() and (squeeze[:9] == pose[:9]).all()
+    pre_d, _, squeeze_d = grasp_stages(dgb_scene, data, pose, DexGraspBenchConfig())
+    np.testing.assert_allclose(squeeze_d[9:], 2 * pose[9:] - pre_d[9:])
+    assert not np.allclose(pre_d[9:], pre[9:])
+    with pytest.raises(ConfigError, match="pre-grasp rule"):
+        replace(base, pregrasp_rule="bodex").validate()

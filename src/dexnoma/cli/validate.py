@@ -30,6 +30,14 @@ def register(subparsers: Any) -> None:
         default="dexnoma",
         help="grasp test: ours (force + lift) or DexGraspBench's (docs/sim.md)",
     )
+    p.add_argument(
+        "--pregrasp-rule",
+        choices=("dexnoma", "baseline"),
+        default="dexnoma",
+        help="grasp: how pre-grasp and squeeze are derived from a grasp without a stored "
+        "pre-grasp: dexnoma's (fingers back off 1 cm, squeeze 2q - pre) or DexGraspBench's "
+        "baseline branch (0.9 q, 1.1 q); docs/sim.md",
+    )
     p.add_argument("--scale", type=float, default=None, help="mesh scale (default: pose file's)")
     p.add_argument("--pose", default=None, help="object resting pose (default: pose file's)")
     p.add_argument(
@@ -67,6 +75,7 @@ def run(args) -> int:
     from dexnoma.objects.load import load_object
     from dexnoma.posefile import PoseFile, load_poses, object_reference, save_poses
     from dexnoma.sim.augment import AugmentConfig
+    from dexnoma.sim.dexgraspbench import DexGraspBenchConfig
     from dexnoma.sim.grasp import GraspConfig
     from dexnoma.sim.parallel import default_workers
     from dexnoma.sim.push import PushConfig
@@ -131,6 +140,7 @@ def run(args) -> int:
         augment=AugmentConfig(seed=args.seed),
         hand=hand_name,
         grasp_protocol=args.protocol,
+        dexgraspbench=DexGraspBenchConfig(pregrasp_rule=args.pregrasp_rule),
     )
     mesh, _ = load_object(mesh_path, scale=scale, pose=pose_mode)
     parts = convex_decomposition(mesh).parts
@@ -183,6 +193,9 @@ def run(args) -> int:
     summary.update(out=str(out), task=pf.task, workers=args.workers or default_workers())
     if pf.task == "grasp":
         summary["protocol"] = args.protocol
+        summary["pregrasp_rule"] = (
+            "given (the pose file's pregrasp label)" if pregrasp is not None else args.pregrasp_rule
+        )
     if args.render:
         from dexnoma.sim.render import render_push
 

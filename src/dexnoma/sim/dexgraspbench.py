@@ -20,10 +20,20 @@ along the direction and step 10 × 50 steps (2 s); after every 50 steps the obje
 position must be within 5 cm and its orientation within 15° of the pose it had at the
 pre-grasp, else the test stops and fails.
 
-Our poses carry one configuration, the grasp. The pre-grasp (unless given) opens each
-finger within ``contact_search`` of the object towards the hand's open pose until it is
-``pregrasp_distance`` clear (``sim.grasp.opened_joints``); squeeze = 2 · grasp −
-pre-grasp, as DexGraspBench defines it, so the squeeze closes along the same path.
+DexGraspBench's ``main`` evaluates the pre-grasp and squeeze stored with a grasp (BODex's
+format) and defines neither. Our poses carry one configuration, the grasp, so the two are
+derived by a rule (``pregrasp_rule``, named in every grasp summary):
+
+- ``dexnoma`` (default, our own rule): the pre-grasp opens each finger within
+  ``contact_search`` of the object towards the hand's open pose until it is
+  ``pregrasp_distance`` clear (``sim.grasp.opened_joints``); squeeze = 2 · grasp −
+  pre-grasp, so the squeeze closes along the same path;
+- ``baseline``: DexGraspBench's ``baseline`` branch for single-pose methods
+  (``src/task/convert_format.py``, DexGraspNet and Frogger): pre-grasp = 0.9 · q and
+  squeeze = 1.1 · q in the hand joints.
+
+A given pre-grasp (a pose file's ``pregrasp`` label) wins over either; its squeeze is
+2 · grasp − pre-grasp.
 """
 
 from __future__ import annotations
@@ -57,6 +67,10 @@ from dexnoma.sim.trial import NumericalGuard, TrialResult, quat_angle_deg
 from dexnoma.types import pose_matrix
 
 # DexGraspBench's order of the six force directions
+PREGRASP_RULES = {
+    "dexnoma": "fingers within 2 cm back off 1 cm; squeeze = 2·grasp − pre-grasp (dexnoma's)",
+    "baseline": "pre-grasp = 0.9·q, squeeze = 1.1·q (DexGraspBench's baseline branch)",
+}
 DGB_DIRECTIONS = np.array([[-1.0, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]])
 
 
@@ -74,8 +88,11 @@ class DexGraspBenchConfig:
         force_accel: force = force_accel · object_mass (N), 10 in DexGraspBench.
         force_checks, check_steps: checks during the force phase and steps between them.
         max_translation, max_rotation_deg: success thresholds (m, degrees).
-        pregrasp_distance: how far (m) the derived pre-grasp backs the near-contact hand
-            geoms off the object; contact_search: which geoms count as near (m).
+        pregrasp_rule: how the pre-grasp and squeeze are derived from a grasp
+            (``PREGRASP_RULES``; module docstring).
+        pregrasp_distance: how far (m) the ``dexnoma`` rule's pre-grasp backs the
+            near-contact hand geoms off the object; contact_search: which geoms count as
+            near (m).
         max_velocity: numerical guard (m/s); a faster object or hand fails the trial.
         gravity, table, object_mass None: the same physics with gravity (hand bodies
             gravity-compensated), a table plane at z = 0 and the mass from the object's
@@ -97,6 +114,7 @@ class DexGraspBenchConfig:
     check_steps: int = 50
     max_translation: float = 0.05
     max_rotation_deg: float = 15.0
+    pregrasp_rule: str = "dexnoma"
     pregrasp_distance: float = 0.01
     contact_search: float = 0.02
     max_velocity: float = 20.0
@@ -111,6 +129,10 @@ class DexGraspBenchConfig:
         if min(self.interp_targets, self.interp_steps, self.force_checks, self.check_steps) < 1:
             raise ConfigError(
                 "interp_targets, interp_steps, force_checks, check_steps must be >= 1"
+            )
+        if self.pregrasp_rule not in PREGRASP_RULES:
+            raise ConfigError(
+                f"pre-grasp rule {self.pregrasp_rule!r}: use {' or '.join(PREGRASP_RULES)}"
             )
         if self.pregrasp_distance < 0 or self.max_penetration < 0:
             raise ConfigError("pregrasp_distance and max_penetration must be >= 0 (m)")
@@ -215,12 +237,17 @@ def grasp_stages(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(pre-grasp, grasp, squeeze)`` poses ``(D,)`` for a grasp ``pose (D,)``.
 
-    ``pregrasp`` (optional, ``(D,)``): a given pre-grasp; otherwise the fingers open by
-    ``pregrasp_distance`` (module docstring). The squeeze is ``2 grasp − pre-grasp`` in the
-    joints with the grasp's wrist (joint targets beyond the limits are clipped by the servos).
+    ``pregrasp`` (optional, ``(D,)``): a given pre-grasp; otherwise ``pregrasp_rule``'s
+    (module docstring). The squeeze is ``2 grasp − pre-grasp`` in the joints (the
+    ``baseline`` rule: ``1.1 grasp``) with the grasp's wrist; joint targets beyond the
+    limits are clipped by the servos.
     """
     config = DexGraspBenchConfig() if config is None else config
     grasp = np.asarray(pose, dtype=np.float64)
+    if pregrasp is None and config.pregrasp_rule == "baseline":
+        pre, squeeze = grasp.copy(), grasp.copy()
+        pre[9:], squeeze[9:] = 0.9 * grasp[9:], 1.1 * grasp[9:]
+        return pre, grasp, squeeze
     if pregrasp is None:
         pre = grasp.copy()
         pre[9:] = opened_joints(scene, data, grasp, config.pregrasp_distance, config.contact_search)
