@@ -82,7 +82,9 @@ class DexGraspBenchConfig:
         timestep, impratio, noslip_iterations: physics options.
         friction: (sliding, torsional) on every geom (condim 4).
         object_mass: kg, whatever the object's size.
-        finger_kp, joint_damping: the hand's position servos and joint damping.
+        finger_kp, joint_damping: the hand's position servos and joint damping (MuJoCo
+            4's linear term); joint_damping_poly: its two higher-order terms, 0 as in the
+            reference's XML (``(0.1, 0.1)`` reproduces the bug fixed on 2026-12-19).
         max_penetration: pre-grasp contact distance below −this fails at once (m).
         interp_targets, interp_steps: targets per stage and steps per target.
         force_accel: force = force_accel · object_mass (N), 10 in DexGraspBench.
@@ -106,6 +108,7 @@ class DexGraspBenchConfig:
     object_mass: float | None = 0.1
     finger_kp: float = 5.0
     joint_damping: float = 0.1
+    joint_damping_poly: tuple[float, float] = (0.0, 0.0)
     max_penetration: float = 0.01
     interp_targets: int = 10
     interp_steps: int = 10
@@ -191,7 +194,7 @@ def build_dgb_scene(
     for joint in hand_mj.joints:
         # MuJoCo 4's damping is [linear, two higher-order terms] (compiled to dof_damping
         # and dof_dampingpoly): DexGraspBench's hand XML sets the linear one only
-        joint.damping[:] = [config.joint_damping, 0.0, 0.0]
+        joint.damping[:] = [config.joint_damping, *config.joint_damping_poly]
     for body in hand_mj.bodies:
         body.gravcomp = 1.0 if config.gravity else 0.0
     for act in hand_mj.actuators:
