@@ -4,7 +4,8 @@ test: before and after the MuJoCo 4 damping fix, under both pre-grasp rules.
     dexnoma dataset unpack data/grasps --out datasets/grasps --partial
     python benchmarks/grasp_rules_heldout.py --data datasets/grasps --out runs/grasp_rules.jsonl
 
-For the optimised grasps that the filter keeps (``predicted_hold``) on the objects outside
+For the optimised grasps that the filter keeps (``predicted_hold``; ``--grasps all``: every
+optimised grasp, ``--objects N``: a seeded sample of the objects) on the objects outside
 the 23 development scans (``grasp_filter_heldout.DEVELOPMENT``), runs
 ``dexnoma validate --protocol dexgraspbench`` three ways on the packed poses (float16):
 ``bug`` (all three damping terms 0.1, as the dataset's labels were made), ``fixed``
@@ -45,13 +46,21 @@ def main() -> None:
     ap.add_argument("--data", required=True, help="an unpacked grasp dataset folder")
     ap.add_argument("--out", required=True, help="per-object JSON lines (resumable)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--grasps", choices=("kept", "all"), default="kept",
+                    help="the filter's kept grasps (default) or every optimised grasp")  # fmt: skip
+    ap.add_argument("--objects", type=int, default=None,
+                    help="a seeded sample of this many held-out objects (default: all)")  # fmt: skip
     args = ap.parse_args()
     units, poses = read_table(args.data, "units"), read_table(args.data, "poses")
     recipe = json.loads((Path(args.data) / "config.json").read_text())
     assert (units["direction_angle"] == 0).all()  # grasps: the canonical frame is the object's
     objects = np.array([str(o) for o in units["object_id"]])
-    keep = ~poses["augmented"] & poses["predicted_hold"]
+    keep = ~poses["augmented"] & (poses["predicted_hold"] if args.grasps == "kept" else True)
     keep &= ~np.isin(objects[poses["unit"]], sorted(DEVELOPMENT))
+    if args.objects is not None:
+        held = np.unique(objects[poses["unit"][keep]])
+        sample = np.random.default_rng(0).choice(held, min(args.objects, len(held)), False)
+        keep &= np.isin(objects[poses["unit"]], sample)
     out = Path(args.out)
     done = (
         {json.loads(x)["object"] for x in out.read_text().splitlines()} if out.is_file() else set()
