@@ -49,7 +49,7 @@ def main() -> None:
     ap.add_argument("--grasps", choices=("kept", "all"), default="kept",
                     help="the filter's kept grasps (default) or every optimised grasp")  # fmt: skip
     ap.add_argument("--objects", type=int, default=None,
-                    help="a seeded sample of this many held-out objects (default: all)")  # fmt: skip
+                    help="a seeded sample of so many held-out objects (default: all)")  # fmt: skip
     args = ap.parse_args()
     units, poses = read_table(args.data, "units"), read_table(args.data, "poses")
     recipe = json.loads((Path(args.data) / "config.json").read_text())
