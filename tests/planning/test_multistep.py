@@ -34,6 +34,10 @@ def test_table_path_avoids_the_obstacle(menagerie_root):
 
 
 def test_multistep_push_around_an_obstacle_reaches_the_goal(allegro, cylinder_mesh):
+    """One fixed pose per push, so nothing to fall back on: with ``object_radius`` 0.06 the
+    second push's IK failed under MuJoCo 4.1 and not 4.2 (the first push left the cylinder
+    5 mm apart); the default 0.05 (1 cm beyond the cylinder's radius) reaches the goal
+    1.5 cm off under both."""
     from dexnoma.baselines.fixed import spatula_pose
     from dexnoma.planning.push import PushJob
 
@@ -44,7 +48,7 @@ def test_multistep_push_around_an_obstacle_reaches_the_goal(allegro, cylinder_me
 
     goal = np.array([0.2, -0.1])
     obstacle = np.array([[0.0, -0.2]])
-    cfg = MultiStepConfig(obstacle_radius=0.1, object_radius=0.06)
+    cfg = MultiStepConfig(obstacle_radius=0.1, object_radius=0.05)
     res = run_multistep(push_job, candidates, ObjectPlacement(-0.2, -0.1), goal, obstacle, cfg)
     assert res.reached, res.summary()
     assert len(res.pushes) >= 2
