@@ -104,8 +104,8 @@ def main() -> None:
     for way in ("label", *WAYS):
         ok = np.concatenate([r[f"{way}_success"] for r in rows]).astype(bool)
         ok &= np.concatenate([r[f"{way}_pen"] for r in rows]) <= 0.002
-        print(json.dumps({"way": way, "objects": len(rows),
-                          "pass_kept_pen_le_2mm": _rate(ok, kept, obj, rng)}))  # fmt: skip
+        print(json.dumps({"way": way, "grasps": args.grasps, "objects": len(rows),
+                          "pass_pen_le_2mm": _rate(ok, kept, obj, rng)}))  # fmt: skip
     nan = {w: sum(x == "numerical_nan" for r in rows for x in r[f"{w}_reasons"]) for w in WAYS}
     print(json.dumps({"numerical_nan": nan}))
 
