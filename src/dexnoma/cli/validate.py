@@ -193,9 +193,8 @@ def run(args) -> int:
     summary.update(out=str(out), task=pf.task, workers=args.workers or default_workers())
     if pf.task == "grasp":
         summary["protocol"] = args.protocol
-        summary["pregrasp_rule"] = (
-            "given (the pose file's pregrasp label)" if pregrasp is not None else args.pregrasp_rule
-        )
+        # report.summary() names the pre-grasp rule: "given" (the pose file's pregrasp
+        # label), "dexnoma" or "baseline"
     if args.render:
         from dexnoma.sim.render import render_push
 

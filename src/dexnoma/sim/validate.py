@@ -101,6 +101,7 @@ class ValidationReport:
     num_augment_trials: int
     seconds: float
     extra: dict[str, np.ndarray] = field(default_factory=dict)  # grasp: dgb_* metrics
+    pregrasp_rule: str | None = None  # grasp: how the pre-grasps and squeezes were made
 
     def labels(self) -> dict[str, np.ndarray]:
         r = self.results
@@ -141,6 +142,7 @@ class ValidationReport:
             "seconds": round(self.seconds, 3),
             "trials_per_second": round(trials / max(self.seconds, 1e-9), 3),
             **grasp_summary(self.extra, self.results[: self.num_original]),
+            **({"pregrasp_rule": self.pregrasp_rule} if self.pregrasp_rule else {}),
         }
 
 
@@ -192,4 +194,9 @@ def validate(
         num_augment_trials=n_aug,
         seconds=time.perf_counter() - t0,
         extra=grasp_metric_labels(sim, out_poses) if task == "grasp" else {},
+        pregrasp_rule=None
+        if task != "grasp"
+        else "given"
+        if pregrasp is not None
+        else sim.config.dexgraspbench.pregrasp_rule,
     )
