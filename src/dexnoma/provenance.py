@@ -31,12 +31,14 @@ def _git(root: Path, *args: str) -> str | None:
 
 @lru_cache(maxsize=1)
 def _versions() -> tuple[tuple[str, str | bool], ...]:
+    from dexnoma import __version__
+
     out: dict[str, str | bool] = {"python": platform.python_version()}
     for name in PACKAGES:
         try:
             out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
+        except metadata.PackageNotFoundError:  # dexnoma run from a source tree, uninstalled
+            out[name] = __version__ if name == "dexnoma" else "not installed"
     package_dir = Path(__file__).resolve().parent
     # a checkout's own source, not a wheel installed into a venv inside some checkout
     tracked = _git(package_dir, "ls-files", "--error-unmatch", "__init__.py") is not None
