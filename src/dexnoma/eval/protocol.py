@@ -146,11 +146,12 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
     from dexnoma.provenance import versions
 
     path = out / CONFIG_NAME
-    if have_records and path.is_file():
-        try:
-            old = json.loads(path.read_text()).get("resume_key")
-        except ValueError:
-            old = None
+    try:
+        previous = json.loads(path.read_text()) if path.is_file() else {}
+    except ValueError:
+        previous = {}
+    if have_records:
+        old = previous.get("resume_key")
         new = json.loads(json.dumps(config.resume_key()))
         if old is not None:
             old.setdefault("clearance", False)  # reports from before the step used raw samples
@@ -177,16 +178,11 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
         "config": config.to_dict(),
         "resume_key": config.resume_key(),
     }
-    if path.is_file():  # a resumed run keeps the versions of the runs before it
-        try:
-            previous = json.loads(path.read_text())
-        except ValueError:
-            previous = {}
-        earlier = previous.get("earlier_versions", [])
-        if previous.get("versions") and previous["versions"] != doc["versions"]:
-            earlier = [*earlier, previous["versions"]]
-        if earlier:
-            doc["earlier_versions"] = earlier
+    earlier = previous.get("earlier_versions", [])  # a resumed run keeps earlier runs' versions
+    if previous.get("versions") and previous["versions"] != doc["versions"]:
+        earlier = [*earlier, previous["versions"]]
+    if earlier:
+        doc["earlier_versions"] = earlier
     atomic_write_text(path, json.dumps(doc, indent=1))
 
 

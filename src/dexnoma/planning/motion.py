@@ -11,7 +11,7 @@ The state space is the arm's 7 joint angles within their limits; a state is vali
 of the space's extent). A start or goal in collision returns no path at once.
 
 Deterministic: OMPL's generators are seeded from ``seed`` for this query alone
-(``ompl_seed.seeded_ompl``), and the search and the simplification each stop after a
+(``ompl_query.solve_query``), and the search and the simplification each stop after a
 number of validity checks (``max_checks``, ``simplify_checks``), so the same query gives
 the same path on any machine under any load. ``time_cap`` only guards against a run-away
 query; a result that reached it says so.
@@ -23,9 +23,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from dexnoma.errors import ConfigError
 from dexnoma.planning.collision import CollisionChecker
-from dexnoma.planning.ompl_seed import WorkBudget, seeded_ompl
+from dexnoma.planning.ompl_query import QueryResult as MotionResult
+from dexnoma.planning.ompl_query import solve_query
+
+__all__ = ["MotionConfig", "MotionResult", "plan_joint_motion"]
 
 
 @dataclass(frozen=True)
@@ -46,17 +48,6 @@ class MotionConfig:
         return asdict(self)
 
 
-@dataclass
-class MotionResult:
-    """A path ``(K, 7)`` or ``None``, the validity checks the search and the simplifier
-    spent (the start and goal checks not counted), and whether the time cap fired."""
-
-    path: np.ndarray | None
-    search_checks: int = 0
-    simplify_checks: int = 0
-    time_capped: bool = False
-
-
 def plan_joint_motion(
     checker: CollisionChecker,
     q_start: np.ndarray,
@@ -67,59 +58,17 @@ def plan_joint_motion(
     seed: int = 1,
 ) -> MotionResult:
     """A collision-free path from ``q_start (7,)`` to ``q_goal (7,)`` (inclusive)."""
-    from ompl import base as ob
-    from ompl import geometric as og
-
     config = MotionConfig() if config is None else config
     q_start = np.asarray(q_start, dtype=np.float64)
     q_goal = np.asarray(q_goal, dtype=np.float64)
     if checker.collides(q_start) is not None or checker.collides(q_goal) is not None:
         return MotionResult(None)
-    planner_cls = getattr(og, config.planner, None)
-    if planner_cls is None:
-        raise ConfigError(f"OMPL has no geometric planner {config.planner!r}; try RRTConnect")
-    search = WorkBudget(config.max_checks, config.time_cap)
-    dim = len(q_start)
-    buf = np.empty(dim)
-
-    def valid(state) -> bool:
-        search.count()
-        for i in range(dim):
-            buf[i] = state[i]
-        return checker.collides(buf) is None
-
-    with seeded_ompl(seed):
-        space = ob.RealVectorStateSpace(dim)
-        bounds = ob.RealVectorBounds(dim)
-        for i in range(dim):
-            bounds.setLow(i, float(lower[i]))
-            bounds.setHigh(i, float(upper[i]))
-        space.setBounds(bounds)
-        setup = og.SimpleSetup(space)
-        setup.setStateValidityChecker(valid)
-        info = setup.getSpaceInformation()
-        info.setStateValidityCheckingResolution(config.resolution)
-        start, goal = space.allocState(), space.allocState()
-        for i in range(dim):
-            start[i], goal[i] = float(q_start[i]), float(q_goal[i])
-        setup.setStartAndGoalStates(start, goal)
-        setup.setPlanner(planner_cls(info))
-        try:
-            solved = setup.solve(search.condition())
-            result = MotionResult(None, search.checks, time_capped=search.time_capped)
-            if not solved or not setup.haveExactSolutionPath():
-                return result
-            if config.simplify:
-                search.max_checks = config.simplify_checks
-                setup.simplifySolution(search.condition())
-                result.simplify_checks = search.checks - result.search_checks
-                result.time_capped |= search.time_capped
-            path = setup.getSolutionPath()
-            out = np.array(
-                [[path.getState(k)[i] for i in range(dim)] for k in range(path.getStateCount())]
-            )
-        finally:
-            setup.clear()
-    out[0], out[-1] = q_start, q_goal
-    result.path = out
+    result = solve_query(
+        lower, upper, q_start, q_goal, lambda q: checker.collides(q) is None, seed,
+        planner=config.planner, resolution=config.resolution, max_checks=config.max_checks,
+        simplify_checks=config.simplify_checks if config.simplify else 0,
+        time_cap=config.time_cap,
+    )  # fmt: skip
+    if result.path is not None:
+        result.path[0], result.path[-1] = q_start, q_goal
     return result

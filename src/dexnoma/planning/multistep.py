@@ -69,10 +69,7 @@ def plan_table_path(
 
 def _table_path(start, goal, obstacles, config: MultiStepConfig, bounds):
     """``plan_table_path``'s path and whether its search hit the safety-net time cap."""
-    from ompl import base as ob
-    from ompl import geometric as og
-
-    from dexnoma.planning.ompl_seed import WorkBudget, query_seed, seeded_ompl
+    from dexnoma.planning.ompl_query import query_seed, solve_query
 
     start, goal = np.asarray(start, float)[:2], np.asarray(goal, float)[:2]
     obstacles = np.asarray(obstacles, float).reshape(-1, 2)
@@ -82,39 +79,16 @@ def _table_path(start, goal, obstacles, config: MultiStepConfig, bounds):
             raise ConfigError(f"the {name} {p.tolist()} is inside an obstacle; move it")
         if (np.abs(p) > np.asarray(bounds)).any():
             raise ConfigError(f"the {name} {p.tolist()} is outside the workspace ±{bounds} m")
-    budget = WorkBudget(config.rrt_checks, config.time_cap)
-
-    def valid(s) -> bool:
-        budget.count()
-        return _free(np.array([s[0], s[1]]), obstacles, clearance)
-
-    with seeded_ompl(query_seed(config.seed, start, goal, obstacles, clearance)):
-        space = ob.RealVectorStateSpace(2)
-        b = ob.RealVectorBounds(2)
-        for i in range(2):
-            b.setLow(i, -float(bounds[i]))
-            b.setHigh(i, float(bounds[i]))
-        space.setBounds(b)
-        setup = og.SimpleSetup(space)
-        setup.setStateValidityChecker(valid)
-        info = setup.getSpaceInformation()
-        info.setStateValidityCheckingResolution(0.002)
-        s0, s1 = space.allocState(), space.allocState()
-        s0[0], s0[1], s1[0], s1[1] = *map(float, start), *map(float, goal)
-        setup.setStartAndGoalStates(s0, s1)
-        setup.setPlanner(og.RRTstar(info))
-        try:
-            if not setup.solve(budget.condition()) or not setup.haveExactSolutionPath():
-                return None, budget.time_capped
-            budget.max_checks = config.simplify_checks
-            setup.simplifySolution(budget.condition())
-            path = setup.getSolutionPath()
-            out = np.array(
-                [[path.getState(k)[0], path.getState(k)[1]] for k in range(path.getStateCount())]
-            )
-        finally:
-            setup.clear()
-    return split_path(out, config.max_push), budget.time_capped
+    half = np.asarray(bounds, float)
+    result = solve_query(
+        -half, half, start, goal, lambda xy: _free(xy, obstacles, clearance),
+        query_seed(config.seed, start, goal, obstacles, clearance),
+        planner="RRTstar", resolution=0.002, max_checks=config.rrt_checks,
+        simplify_checks=config.simplify_checks, time_cap=config.time_cap,
+    )  # fmt: skip
+    if result.path is None:
+        return None, result.time_capped
+    return split_path(result.path, config.max_push), result.time_capped
 
 
 def split_path(path: np.ndarray, max_len: float) -> np.ndarray:

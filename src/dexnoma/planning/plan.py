@@ -28,7 +28,7 @@ import numpy as np
 from dexnoma.planning.collision import CollisionChecker
 from dexnoma.planning.ik import ArmIK, IKConfig
 from dexnoma.planning.motion import MotionConfig, plan_joint_motion
-from dexnoma.planning.ompl_seed import query_seed
+from dexnoma.planning.ompl_query import query_seed
 from dexnoma.planning.robot import ArmConfig, build_arm_scene
 from dexnoma.planning.world import ObjectPlacement, table_direction, world_palm_pose
 from dexnoma.sim.scene import SceneConfig

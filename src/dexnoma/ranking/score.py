@@ -71,7 +71,7 @@ def score_terms(
 
 def _verdict(result) -> str:
     """The push's own verdict (a safety stop's ``collision`` is L_coll's business)."""
-    return getattr(result, "push_reason", "") or result.reason
+    return result.push_reason or result.reason
 
 
 def select(scores: np.ndarray, feasible: np.ndarray) -> int | None:

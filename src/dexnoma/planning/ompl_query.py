@@ -1,10 +1,14 @@
 """Deterministic OMPL queries: a seed per query and a budget counted in work, not seconds.
 
     seed = query_seed(cell_seed, pose, u_world, q_start)   # an int in [1, 2**31 - 1]
-    with seeded_ompl(seed):                                # every OMPL object made inside
-        ...                                                # draws from this seed's stream
-    budget = WorkBudget(max_checks=20_000, time_cap=5.0)
-    setup.solve(budget.condition())                        # stops after 20,000 validity checks
+    result = solve_query(lower, upper, start, goal, valid, seed, planner="RRTConnect",
+                         resolution=0.004, max_checks=4000, simplify_checks=1000)
+    result.path                                            # (K, D) start → goal, or None
+
+``solve_query`` plans in the box ``[lower, upper]`` of R^D, a state ``q (D,)`` being free
+when ``valid(q)``; the joint-space approach (``motion.py``) and the table path
+(``multistep.py``) are both such queries. Underneath, ``seeded_ompl(seed)`` seeds every
+OMPL object made in its block and a ``WorkBudget`` is the termination condition.
 
 OMPL seeds each random generator it creates (the planner's sampler, the nearest-neighbour
 structure, the path simplifier) from one process-wide seed generator. ``RNG.setSeed``
@@ -22,8 +26,9 @@ from __future__ import annotations
 import hashlib
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -101,3 +106,86 @@ class WorkBudget:
         self._start_checks = self.checks
         self._deadline = time.perf_counter() + self.time_cap
         return ob.PlannerTerminationCondition(self.exhausted)
+
+
+@dataclass
+class QueryResult:
+    """A path ``(K, D)`` or ``None``, the validity checks the search and the simplifier
+    spent, and whether the safety-net time cap fired."""
+
+    path: np.ndarray | None
+    search_checks: int = 0
+    simplify_checks: int = 0
+    time_capped: bool = False
+
+
+def solve_query(
+    lower: np.ndarray,
+    upper: np.ndarray,
+    start: np.ndarray,
+    goal: np.ndarray,
+    valid: Callable[[np.ndarray], bool],
+    seed: int,
+    *,
+    planner: str,
+    resolution: float,
+    max_checks: int,
+    simplify_checks: int,
+    time_cap: float = 10.0,
+) -> QueryResult:
+    """One seeded OMPL query from ``start (D,)`` to ``goal (D,)`` in the box, its search
+    bounded by ``max_checks`` validity checks and its simplification by
+    ``simplify_checks`` (0: none). ``valid`` gets a reused ``(D,)`` buffer; ``resolution``
+    is OMPL's motion-check step as a fraction of the box's extent. The path's ends are
+    OMPL's states, equal to ``start`` and ``goal`` up to float rounding."""
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    from dexnoma.errors import ConfigError
+
+    planner_cls = getattr(og, planner, None)
+    if planner_cls is None:
+        raise ConfigError(f"OMPL has no geometric planner {planner!r}; try RRTConnect")
+    budget = WorkBudget(max_checks, time_cap)
+    dim = len(start)
+    buf = np.empty(dim)
+
+    def checked(state) -> bool:
+        budget.count()
+        for i in range(dim):
+            buf[i] = state[i]
+        return bool(valid(buf))
+
+    with seeded_ompl(seed):
+        space = ob.RealVectorStateSpace(dim)
+        bounds = ob.RealVectorBounds(dim)
+        for i in range(dim):
+            bounds.setLow(i, float(lower[i]))
+            bounds.setHigh(i, float(upper[i]))
+        space.setBounds(bounds)
+        setup = og.SimpleSetup(space)
+        setup.setStateValidityChecker(checked)
+        info = setup.getSpaceInformation()
+        info.setStateValidityCheckingResolution(resolution)
+        s0, s1 = space.allocState(), space.allocState()
+        for i in range(dim):
+            s0[i], s1[i] = float(start[i]), float(goal[i])
+        setup.setStartAndGoalStates(s0, s1)
+        setup.setPlanner(planner_cls(info))
+        try:
+            solved = setup.solve(budget.condition())
+            result = QueryResult(None, budget.checks, time_capped=budget.time_capped)
+            if not solved or not setup.haveExactSolutionPath():
+                return result
+            if simplify_checks > 0:
+                budget.max_checks = simplify_checks
+                setup.simplifySolution(budget.condition())
+                result.simplify_checks = budget.checks - result.search_checks
+                result.time_capped |= budget.time_capped
+            path = setup.getSolutionPath()
+            result.path = np.array(
+                [[path.getState(k)[i] for i in range(dim)] for k in range(path.getStateCount())]
+            )
+        finally:
+            setup.clear()
+    return result
