@@ -64,7 +64,7 @@ def test_a_cell_run_again_with_the_other_core_busy_gives_byte_identical_records(
     assert a.keys() == b.keys() == {"fixed", "dexnoma"}
     for m in a:
         assert _canonical(a[m]) == _canonical(b[m]), m
-    # the run planned something real: feasible candidates, each approach searched by OMPL
+    # the run planned something real: feasible candidates, no query near its time cap
     assert a["dexnoma"]["num_feasible"] >= 1 and a["dexnoma"]["num_time_capped"] == 0
 
 
@@ -80,18 +80,21 @@ def test_a_method_added_on_resume_gets_the_plans_of_a_fresh_run(fresh, tmp_path)
 
 def test_a_query_plans_the_same_whatever_was_planned_before(menagerie_root):
     """The planner's OMPL streams are the query's own: planning B after A, or B alone,
-    gives B the same path; another seed gives another path."""
+    gives B the same path; another seed gives another path. (The straight approach is
+    turned off so that every approach is an OMPL search.)"""
     import trimesh
 
     from dexnoma.baselines.fixed import spatula_pose
     from dexnoma.hand import load_hand
-    from dexnoma.planning.plan import CandidatePlanner
+    from dexnoma.planning.motion import MotionConfig
+    from dexnoma.planning.plan import CandidatePlanner, PlanConfig
     from dexnoma.planning.world import ObjectPlacement
 
     box = trimesh.creation.box((0.08, 0.08, 0.12))
     box.apply_translation((0.0, 0.0, 0.06))
     hand, points = load_hand("allegro"), np.asarray(box.sample(2000, seed=0))
-    planner = CandidatePlanner(box, [box], ObjectPlacement())
+    search_only = PlanConfig(motion=MotionConfig(straight_first=False))
+    planner = CandidatePlanner(box, [box], ObjectPlacement(), config=search_only)
     u_b, u_a = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
     pose = spatula_pose(hand, points, u_b)
     alone = planner.plan(pose, u_b, seed=5)

@@ -72,6 +72,25 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=None, help="rollout threads (default: all)")
+    p.add_argument(
+        "--backend",
+        default="local",
+        choices=("local", "ray"),
+        help="local (this process, default) or ray (one task per object, one CPU each)",
+    )
+    p.add_argument(
+        "--address",
+        "--ray-address",
+        dest="address",
+        default=None,
+        help="the Ray cluster to join (default: start a local Ray)",
+    )
+    p.add_argument(
+        "--ray-workers",
+        type=int,
+        default=None,
+        help="CPUs of the local Ray (default: all); ignored with --address",
+    )
     p.add_argument("--no-frames", action="store_true", help="do not render frames")
     p.add_argument("--no-metrics", action="store_true", help="skip the survey metrics")
     p.add_argument(
@@ -95,6 +114,10 @@ def run(args) -> int:
     from dexnoma.eval.report import write_report
     from dexnoma.sim.reality import RealityGap
 
+    if args.backend != "ray" and (args.address or args.ray_workers):
+        raise ConfigError("--address and --ray-workers need --backend ray")
+    if args.ray_workers is not None and args.ray_workers < 1:
+        raise ConfigError(f"--ray-workers {args.ray_workers}: use 1 or more")
     if args.report_only and args.recompute_corrupt:
         raise ConfigError("--recompute-corrupt re-runs cells and --report-only runs none; drop one")
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
@@ -131,6 +154,9 @@ def run(args) -> int:
         after_object=lambda r: write_report(r, args.out),
         compute=not args.report_only,
         recompute_corrupt=args.recompute_corrupt,
+        backend=args.backend,
+        address=args.address,
+        ray_workers=args.ray_workers,
     )
     paths, summary = write_report(result, args.out)
     if args.json:

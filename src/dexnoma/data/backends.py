@@ -8,6 +8,7 @@ loses at most the units in flight.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 
 from dexnoma.data.pipeline import GenerateConfig, run_unit
 from dexnoma.data.shards import Shard
@@ -52,6 +53,19 @@ def run_ray(
     """Ray tasks (one CPU each). Without ``address`` Ray starts locally with ``workers`` CPUs;
     with one it joins that cluster. Shards travel back to the driver, so the workers need
     no shared filesystem (they do need the object meshes at the same paths)."""
+    with ray_session(workers, address) as ray:
+        remote = ray.remote(num_cpus=1)(fn)
+        pending = {remote.remote(u, config): u for u in units}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                yield pending.pop(ref), ray.get(ref)
+
+
+@contextmanager
+def ray_session(workers: int | None, address: str | None = None):
+    """The ``ray`` module, initialised: joined to the cluster at ``address``, or a local Ray
+    with ``workers`` CPUs (all when ``None``); shut down on exit if this call started it."""
     try:
         import ray
     except ImportError:
@@ -68,12 +82,7 @@ def run_ray(
                 configure_logging=False,
             )
     try:
-        remote = ray.remote(num_cpus=1)(fn)
-        pending = {remote.remote(u, config): u for u in units}
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                yield pending.pop(ref), ray.get(ref)
+        yield ray
     finally:
         if started:
             ray.shutdown()

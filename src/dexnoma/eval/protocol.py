@@ -21,6 +21,11 @@ trials fail and it is shown "-" as in Table VI.
 Results go to ``REPORT/results.jsonl``: one JSON line per finished (object, direction,
 method), appended and fsynced, so an interrupted run loses no finished cell; a re-run
 with the same settings skips the finished ones.
+
+``backend="ray"`` runs each object's unfinished cells as one Ray task (one CPU, one
+roll-out thread) and appends its records as the task returns; planning is seeded per
+query, so the records equal a local run's (less wall-clock timings), and resuming works
+the same. Without ``address`` Ray starts locally with ``ray_workers`` CPUs.
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ from dexnoma.eval.config import (  # noqa: F401  (the protocol's public names)
     trial_worlds,
 )
 
+EVAL_BACKENDS = ("local", "ray")
 RESULTS_NAME = "results.jsonl"
 CONFIG_NAME = "config.json"
 
@@ -239,17 +245,24 @@ def run_protocol(
     after_object: Callable[[ProtocolResult], None] | None = None,
     compute: bool = True,
     recompute_corrupt: bool = False,
+    backend: str = "local",
+    address: str | None = None,
+    ray_workers: int | None = None,
 ) -> ProtocolResult:
     """Run (or resume) the protocol on a mesh folder or ``procedural:N[:SEED]``.
 
     ``after_object(result_so_far)`` is called after each object (e.g. to refresh the
     report). ``compute=False`` runs nothing and returns the finished cells only (a report
     of a run in progress). ``recompute_corrupt``: set corrupt lines of the results log
-    aside and re-run their cells (``ResultLog``; by default they stop the run). Returns
-    the records of every cell of this run's objects × directions × methods.
+    aside and re-run their cells (``ResultLog``; by default they stop the run).
+    ``backend``: ``local`` (this process) or ``ray`` (an object per task, on the cluster at
+    ``address`` or a local Ray of ``ray_workers`` CPUs). Returns the records of every cell
+    of this run's objects × directions × methods.
     """
     from dexnoma.data.units import list_objects
 
+    if backend not in EVAL_BACKENDS:
+        raise ConfigError(f"unknown backend {backend!r}; valid: {', '.join(EVAL_BACKENDS)}")
     config.validate()
     t0 = time.perf_counter()
     out = Path(out)
@@ -261,12 +274,13 @@ def run_protocol(
     shared = SharedResources()
     methods, skipped = _preflight(config, shared)
     directions = direction_vectors(config.directions)
-    objects_info: list[dict] = []
+    infos: dict[str, dict] = {}  # object id -> info, of the objects the result shows
     new_cells = 0
     total = len(entries) * len(directions) * len(methods)
     counter = [sum(1 for e in entries for k in done if k[0] == e.object_id and k[2] in methods)]
 
     def snapshot() -> ProtocolResult:
+        objects_info = [infos[e.object_id] for e in entries if e.object_id in infos]
         keys = [
             (o["object_id"], d, m)
             for o in objects_info
@@ -277,13 +291,27 @@ def run_protocol(
         return ProtocolResult(
             config,
             records,
-            list(objects_info),
+            objects_info,
             methods,
             skipped,
             time.perf_counter() - t0,
             new_cells,
         )
 
+    def add(record: dict) -> None:  # a finished cell: logged (fsynced) at once
+        nonlocal new_cells
+        log.append(record)
+        done[cell_key(record)] = record
+        new_cells += 1
+        counter[0] += 1
+        _progress(counter[0], total, record)
+
+    def finish(info: dict) -> None:  # an object with cells to run is done
+        infos[info["object_id"]] = info
+        if after_object is not None:
+            after_object(snapshot())
+
+    work = []  # (entry, info, todo) of the objects with cells to run
     for entry in entries:
         info = {"object_id": entry.object_id, "path": entry.path}
         todo = [
@@ -295,30 +323,65 @@ def run_protocol(
         prior = [r for k, r in done.items() if k[0] == entry.object_id]
         if prior:
             info.update(category=prior[0].get("category"), extents=prior[0].get("extents"))
-        if todo and not compute:
-            if prior:
-                objects_info.append(info)
-            continue
-        if todo:
-            try:
-                runner = ObjectRun(entry, config, shared, methods, out)
-            except DexnomaError as exc:
-                warn(f"object {entry.object_id} skipped: {exc}")
-                info["error"] = str(exc)
-                objects_info.append(info)
-                continue
-            info.update(category=runner.category, extents=runner.extents)
-            for d, name in todo:
-                record = runner.cell(d, directions[d], name)
-                log.append(record)
-                done[cell_key(record)] = record
-                new_cells += 1
-                counter[0] += 1
-                _progress(counter[0], total, record)
-        objects_info.append(info)
-        if after_object is not None and todo:
-            after_object(snapshot())
+        if todo and compute:
+            work.append((entry, info, todo))
+        elif prior or not todo:
+            infos[entry.object_id] = info
+    if backend == "local":
+        for entry, info, todo in work:
+            info, records = _object_cells(entry, info, todo, config, shared, methods, out)
+            for record in records:
+                add(record)
+            finish(info)
+    elif work:
+        tasks = {e.object_id: (e, info, todo, config, methods, out) for e, info, todo in work}
+        for _, (info, records) in _run_ray(tasks, ray_workers, address):
+            for record in records:
+                add(record)
+            finish(info)
     return snapshot()
+
+
+def _object_cells(entry, info: dict, todo, config, shared, methods, out):
+    """One object's info and its ``todo`` cells ``[(direction, method)]``' records, an
+    iterator that runs each cell when it is reached (none if the object cannot load)."""
+    directions = direction_vectors(config.directions)
+    try:
+        runner = ObjectRun(entry, config, shared, methods, out)
+    except DexnomaError as exc:
+        warn(f"object {entry.object_id} skipped: {exc}")
+        return {**info, "error": str(exc)}, iter(())
+    info = {**info, "category": runner.category, "extents": runner.extents}
+    return info, (runner.cell(d, directions[d], name) for d, name in todo)
+
+
+def _object_task(entry, info, todo, config: ProtocolConfig, methods, out) -> tuple[dict, list]:
+    """A Ray task: one object's cells on one CPU (its own models, one roll-out thread)."""
+    from dataclasses import replace
+
+    import torch
+
+    torch.set_num_threads(1)
+    if config.workers is None:
+        config = replace(config, workers=1)
+    shared = SharedResources()
+    _preflight(replace(config, methods=tuple(methods)), shared)
+    info, records = _object_cells(entry, info, todo, config, shared, methods, out)
+    return info, list(records)
+
+
+def _run_ray(tasks: dict, workers: int | None, address: str | None):
+    """``(object id, (info, records))`` of each task ``{id: args of _object_task}`` as it
+    finishes, on Ray (``data.backends.ray_session``)."""
+    from dexnoma.data.backends import ray_session
+
+    with ray_session(workers, address) as ray:
+        remote = ray.remote(num_cpus=1)(_object_task)
+        pending = {remote.remote(*args): key for key, args in tasks.items()}
+        while pending:
+            finished, _ = ray.wait(list(pending), num_returns=1)
+            for ref in finished:
+                yield pending.pop(ref), ray.get(ref)
 
 
 def _progress(i: int, total: int, r: dict) -> None:

@@ -10,9 +10,18 @@ the arm or the hand and the table or the object, or between the arm and the hand
 hand–object pair has its own depth limit per query, ``hand_object``: the tolerance by
 default, ``np.inf`` during the push (the contact is the point), a few mm at the
 pre-contact pose. Positions only: ``mj_kinematics`` + ``mj_collision`` on a private ``MjData``.
+
+The checker queries its own copy of the model whose collision filter (``contype`` /
+``conaffinity`` by role) generates contacts only for the pairs a query can reject:
+arm–{table, object, hand} and hand–{table, object}. The physics model also makes the
+object–table contact (the object rests on the table, so every query would see it), which
+cost about two thirds of a check; the verdicts are the same, since MuJoCo finds each
+pair's contacts independently of the other pairs.
 """
 
 from __future__ import annotations
+
+import copy
 
 import mujoco
 import numpy as np
@@ -23,13 +32,40 @@ _NAMES = {ROLE_ARM: "arm", ROLE_HAND: "hand", ROLE_OBJECT: "object", ROLE_TABLE:
 _ORDER = (ROLE_ARM, ROLE_HAND, ROLE_OBJECT, ROLE_TABLE)  # pair names read "arm-table" etc.
 
 
+# contype / conaffinity bits of the checker's model: a pair is tested when one geom's
+# contype meets the other's conaffinity. Arm 1, hand 2, object 4, table 8.
+_CHECK_BITS = {
+    ROLE_ARM: (1, 2 | 4 | 8),
+    ROLE_HAND: (2, 1 | 4 | 8),
+    ROLE_OBJECT: (4, 1 | 2),
+    ROLE_TABLE: (8, 1 | 2),
+}
+
+
+def checker_model(scene: Scene) -> mujoco.MjModel:
+    """A copy of ``scene.model`` that collides only the pairs a planning query rejects
+    (arm–table, arm–object, arm–hand, hand–table, hand–object); geoms that do not collide
+    in the physics model (visual ones) stay out."""
+    model = copy.deepcopy(scene.model)
+    if model.npair:
+        raise ValueError("the collision checker expects no explicit <pair> contacts")
+    active = (model.geom_contype != 0) | (model.geom_conaffinity != 0)
+    for g in range(model.ngeom):
+        contype, conaffinity = _CHECK_BITS.get(int(scene.geom_role[g]), (0, 0))
+        if not active[g]:
+            contype = conaffinity = 0
+        model.geom_contype[g], model.geom_conaffinity[g] = contype, conaffinity
+    return model
+
+
 class CollisionChecker:
     """Collision queries for one scene and object placement (one per thread)."""
 
     def __init__(self, scene: Scene, object_pose: np.ndarray, tolerance: float = 1e-3):
         self.scene = scene
         self.tolerance = float(tolerance)
-        self.data = mujoco.MjData(scene.model)
+        self.model = checker_model(scene)
+        self.data = mujoco.MjData(self.model)
         self.set_object(object_pose)
         self.checks = 0
         role = scene.geom_role
@@ -62,8 +98,8 @@ class CollisionChecker:
         self.checks += 1
         d = self.data
         d.qpos[self.scene.arm_qpos] = q_arm
-        mujoco.mj_kinematics(self.scene.model, d)
-        mujoco.mj_collision(self.scene.model, d)
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_collision(self.model, d)
         if not d.ncon:
             return None
         g = d.contact.geom[: d.ncon]

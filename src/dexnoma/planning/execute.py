@@ -15,6 +15,14 @@ deeper than ``collision_depth`` are collisions (Eq. 3's L_coll on the executed m
 with ``safety_stop`` (default), fail the trial with reason ``collision``, as a real arm's
 collision detection would stop it; ``push_reason`` keeps the push's own verdict. A MuJoCo
 warning stops the roll-out and fails it (``numerical_nan`` / ``numerical_warning``).
+
+``stop_early`` (the ranking's roll-outs, never a trial): the roll-out is stepped in chunks
+of ``stop_check_steps`` and ends as soon as its push verdict is settled: the object tilted
+past ``settled_tilt_deg`` before the hold's end (well beyond the topple bound: it is
+falling over), or the hold ended with a failed push (the retract then only adds
+collisions to a candidate that already lost). The result is judged from the state where it stopped (``stopped_early``); the
+collisions are those of the simulated part. Chunks continue the state and warm start
+exactly, so a roll-out that runs to its end equals the unchunked one.
 """
 
 from __future__ import annotations
@@ -46,6 +54,9 @@ class ExecuteConfig:
     check_every: int = 5
     collision_depth: float = 2e-3
     safety_stop: bool = True  # an arm contact or a hand–table contact fails the trial
+    stop_early: bool = False  # end the roll-out once its verdict is settled (ranking only)
+    settled_tilt_deg: float = 80.0
+    stop_check_steps: int = 100
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -70,6 +81,7 @@ class ExecutionResult:
     final_object_pose: np.ndarray = field(default_factory=lambda: np.zeros(7))
     sim_time: float = 0.0
     wall_time: float = 0.0
+    stopped_early: bool = False  # a ranking roll-out ended once its verdict was settled
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -154,16 +166,12 @@ def execute(
     targets = traj.arm_targets(step_times)  # (n_steps, 7), interpolated once
     control = np.repeat(get_state(model, data, ACTUATORS)[None], n_steps, axis=0)
     control[:, scene.arm_ctrl] = targets
-    state, sens = mj_rollout.rollout(
-        model,
-        data,
-        get_state(model, data)[None],
-        control[None],
-        control_spec=ACTUATORS,
-        initial_warmstart=data.qacc_warmstart.copy()[None],  # a continued state goes on as is
-    )
-    state, sens = state[0], sens[0]
-    trouble = warning_trouble(warning_names(data))  # `data` now holds the last step
+    # the verdict reads the first checked state at or after the hold's end: stop after it
+    grid = np.arange(0, n_steps, cfg.check_every)
+    after = grid[step_times[grid] >= t_hold_end]
+    hold_end_step = int(after[0]) + 1 if len(after) else n_steps
+    state, sens, trouble, stopped = _simulate(scene, data, control, cfg, hold_end_step, target)
+    n_steps = len(state)  # fewer when the roll-out stopped early
     checks = np.arange(0, n_steps, cfg.check_every)  # 0-based steps checked
     t = step_times[checks]
     in_push = (t_push[0] <= t) & (t <= t_push[1])
@@ -222,4 +230,61 @@ def execute(
         final_object_pose=final,
         sim_time=float(data.time) - t_begin,
         wall_time=time.perf_counter() - t_start,
+        stopped_early=stopped,
     )
+
+
+def _simulate(scene: Scene, data, control: np.ndarray, cfg: ExecuteConfig, hold_end_step: int,
+              target: np.ndarray):  # fmt: skip
+    """Step ``control (n, nu)`` from ``data``'s state in C: states ``(k, nstate)``, sensor
+    data ``(k, nsensordata)``, the warning trouble (or ``None``) and whether it stopped
+    early (then ``k < n``); ``data`` ends at the last state."""
+    model = scene.model
+
+    def run(ctrl: np.ndarray):
+        st, se = mj_rollout.rollout(
+            model,
+            data,
+            get_state(model, data)[None],
+            ctrl[None],
+            control_spec=ACTUATORS,
+            initial_warmstart=data.qacc_warmstart.copy()[None],  # continue exactly
+        )
+        return st[0], se[0], warning_trouble(warning_names(data))  # `data` holds the last step
+
+    n = len(control)
+    if not cfg.stop_early:
+        state, sens, trouble = run(control)
+        return state, sens, trouble, False
+    qp, _ = state_slices(model)
+    oq = slice(scene.object_qpos, scene.object_qpos + 7)
+    q_start = data.qpos[oq][3:].copy()
+    c_start = data.xipos[scene.object_body].copy()
+    ends = sorted({*range(cfg.stop_check_steps, n, cfg.stop_check_steps), hold_end_step, n})
+    states, sensors, k = [], [], 0
+    for end in ends:
+        if end <= k:
+            continue
+        st, se, trouble = run(control[k:end])
+        states.append(st)
+        sensors.append(se)
+        k = end
+        if trouble is not None or k == n:
+            break
+        pose = st[-1, qp][oq]
+        if k < hold_end_step and tilt_deg(pose[3:]) > cfg.settled_tilt_deg:
+            break  # falling over before the verdict is read
+        if k == hold_end_step:
+            c = scene.object_center_at(pose)
+            verdict = push_outcome(
+                tilt_deg(pose[3:]),
+                quat_angle_deg(q_start, pose[3:]),
+                float(np.linalg.norm((c - target)[:2])),
+                float(np.linalg.norm((c - c_start)[:2])),
+                topple_tilt_deg=cfg.topple_tilt_deg,
+                max_rotation_deg=cfg.max_rotation_deg,
+                success_distance=cfg.success_distance,
+            )
+            if verdict != "ok":
+                break
+    return np.concatenate(states), np.concatenate(sensors), trouble, k < n

@@ -10,6 +10,13 @@ the seed so the redundant joint stays near the start; the step is integrated ove
 ``dt``. A solve succeeds when the position error is below ``pos_tol`` and the rotation
 error below ``rot_tol`` within ``max_iters`` steps. ``solve`` retries from a few
 deterministic seeds (home, and the home with the wrist turned by ±π/2).
+
+``solve_path`` tracks closely spaced poses (the 1 cm push, descent and retract lines). Each
+waypoint first takes damped-least-squares steps from the previous solution
+(``dls_iters``, ``mj_jacSite``; about 20 µs a step against about 250 µs for a mink
+iteration, which builds its QP in Python); a waypoint whose steps do not converge within
+the tolerances, or would leave the joint limits, is solved by mink from the same start.
+So every accepted waypoint meets the same tolerances and limits as a mink solution.
 """
 
 from __future__ import annotations
@@ -35,6 +42,8 @@ class IKConfig:
     damping: float = 1e-3
     posture_cost: float = 1e-3
     solver: str = "daqp"
+    dls_iters: int = 3  # damped-least-squares steps per path waypoint before mink (0: mink only)
+    dls_damping: float = 1e-2
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -63,6 +72,41 @@ class ArmIK:
         self._limits = [mink.ConfigurationLimit(self.model)]
         self._data = mujoco.MjData(self.model)
         self._site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, PALM_SITE)
+        self._jac = np.zeros((6, self.model.nv))
+        self._quat = np.zeros(4)
+        self._err = np.zeros(6)
+
+    def _pose_error(self, q: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """``(6,)`` world-frame error ``[target − palm position, rotation vector of
+        R_target R_palmᵀ]`` at ``q``; leaves the kinematics of ``q`` in ``self._data``."""
+        d = self._data
+        d.qpos[:] = q
+        mujoco.mj_kinematics(self.model, d)
+        err = self._err
+        err[:3] = T[:3, 3] - d.site_xpos[self._site]
+        R = T[:3, :3] @ d.site_xmat[self._site].reshape(3, 3).T
+        mujoco.mju_mat2Quat(self._quat, R.ravel())
+        mujoco.mju_quat2Vel(err[3:], self._quat, 1.0)
+        return err
+
+    def _dls(self, T: np.ndarray, q0: np.ndarray, iters: int) -> tuple[np.ndarray, bool]:
+        """Damped-least-squares steps towards ``T (4, 4)`` from ``q0 (7,)``: the joints and
+        whether they meet the tolerances inside the joint limits."""
+        c, d = self.config, self._data
+        q = q0.copy()
+        damp = c.dls_damping**2 * np.eye(6)
+        pos_tol2, rot_tol2 = c.pos_tol**2, c.rot_tol**2
+        for _ in range(iters + 1):
+            err = self._pose_error(q, T)
+            if err[:3] @ err[:3] < pos_tol2 and err[3:] @ err[3:] < rot_tol2:
+                return q, True
+            mujoco.mj_comPos(self.model, d)
+            mujoco.mj_jacSite(self.model, d, self._jac[:3], self._jac[3:], self._site)
+            J = self._jac
+            q = q + J.T @ np.linalg.solve(J @ J.T + damp, err)
+            if (q < self.lower).any() or (q > self.upper).any():
+                return q, False
+        return q, False
 
     def seeds(self) -> list[np.ndarray]:
         """Deterministic start configurations for ``solve``."""
@@ -127,6 +171,12 @@ class ArmIK:
         q = np.asarray(q_start, dtype=np.float64)
         out = np.empty((len(targets), 7))
         for k, T in enumerate(targets):
+            q_dls, ok = (
+                self._dls(T, q, self.config.dls_iters) if self.config.dls_iters else (q, False)
+            )
+            if ok:
+                q = out[k] = q_dls
+                continue
             q, ok = self._converge(se3(T), q, self.config.path_iters)
             out[k] = q
             if not ok:

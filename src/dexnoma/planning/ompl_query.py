@@ -119,6 +119,18 @@ class QueryResult:
     time_capped: bool = False
 
 
+def straight_line_checks(lower, upper, start, goal, resolution: float) -> np.ndarray:
+    """The states ``(n, D)`` OMPL's discrete motion validator would check on the straight
+    segment ``start → goal`` (excluding ``start``, ending at ``goal``): ``n = ⌈d / (resolution
+    · extent)⌉`` evenly spaced, ``d`` the Euclidean distance and ``extent`` the box's
+    diagonal, as ``RealVectorStateSpace::validSegmentCount`` has it."""
+    start, goal = np.asarray(start, np.float64), np.asarray(goal, np.float64)
+    extent = float(np.linalg.norm(np.asarray(upper, float) - np.asarray(lower, float)))
+    n = max(1, int(np.ceil(np.linalg.norm(goal - start) / (resolution * extent))))
+    t = np.arange(1, n + 1)[:, None] / n
+    return start + t * (goal - start)
+
+
 def solve_query(
     lower: np.ndarray,
     upper: np.ndarray,

@@ -50,6 +50,7 @@ class PushJobConfig:
     rank_mode: str = "eq3"
     workers: int | None = None
     seed: int = 0
+    rollout_stop_early: bool = True  # a ranking roll-out ends once its verdict is settled
 
     def validate(self) -> None:
         if self.rank_mode not in RANK_MODES:
@@ -170,16 +171,19 @@ class PushJob:
         """Simulate every feasible plan with the arm (threads); ``None`` for infeasible.
 
         A roll-out starts at the approach pose (the free-space approach is checked by the
-        planner, and skipping it halves the simulated time). ``scene``: the world to
-        simulate in (default this job's; a perturbed copy for ranking under a gap)."""
+        planner, and skipping it halves the simulated time), and with
+        ``rollout_stop_early`` ends once its verdict is settled (``ExecuteConfig``).
+        ``scene``: the world to simulate in (default this job's; a perturbed copy for
+        ranking under a gap)."""
         idx = [i for i, p in enumerate(plans) if p.feasible]
         workers = default_workers() if self.config.workers is None else self.config.workers
         scene = self.scene if scene is None else scene
+        config = replace(self.config.execute, stop_early=self.config.rollout_stop_early)
 
         def one(i: int) -> ExecutionResult:
             p = plans[i]
             traj = self.timed(p).starting_at("descend")  # the approach is checked already
-            return execute(scene, traj, placement, p.u_world, self.config.execute)
+            return execute(scene, traj, placement, p.u_world, config)
 
         out: list[ExecutionResult | None] = [None] * len(plans)
         if workers <= 1 or len(idx) <= 1:
