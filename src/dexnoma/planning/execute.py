@@ -21,8 +21,9 @@ of ``stop_check_steps`` and ends as soon as its push verdict is settled: the obj
 past ``settled_tilt_deg`` before the hold's end (well beyond the topple bound: it is
 falling over), or the hold ended with a failed push (the retract then only adds
 collisions to a candidate that already lost). The result is judged from the state where
-it stopped (``stopped_early``); the collisions are those of the simulated part. Chunks continue the state and warm start
-exactly, so a roll-out that runs to its end equals the unchunked one.
+it stopped (``stopped_early``); the collisions are those of the simulated part. Chunks
+continue the state and warm start exactly, so a roll-out that runs to its end equals the
+unchunked one.
 """
 
 from __future__ import annotations
