@@ -36,7 +36,7 @@ class IKConfig:
 
     pos_tol: float = 1e-3
     rot_tol: float = 1e-2
-    max_iters: int = 60
+    max_iters: int = 30  # successful solves converge within 21 steps (docs/deploy.md)
     path_iters: int = 20
     dt: float = 0.1
     damping: float = 1e-3

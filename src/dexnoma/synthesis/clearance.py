@@ -63,27 +63,32 @@ def clear_penetration(
     _, obj_normals = sdf_with_normals(obj.sdf, obj_points)
     pose = pose.clone()
     start = pose[:, :3].clone()
-    b = torch.arange(pose.shape[0], device=pose.device)
-    zero = torch.zeros(pose.shape[0], dtype=pose.dtype, device=pose.device)
+    # a pose that is clear does not move, so it stays clear: only the rest go on
+    active = torch.arange(pose.shape[0], device=pose.device)
     for _ in range(config.iterations):
-        rot, pos = hand.forward_kinematics(pose)
-        world = hand.points_to_frame(rot, pos, pts.link, pts.points)  # (B, P, 3)
+        current = pose[active]
+        b = torch.arange(len(active), device=pose.device)
+        rot, pos = hand.forward_kinematics(current)
+        world = hand.points_to_frame(rot, pos, pts.link, pts.points)  # (A, P, 3)
         table = (-world[..., 2].min(dim=1).values).clamp_min(0)
         d = obj.sdf(world)
         deepest = d.argmin(dim=1)
         depth_hand = (-d[b, deepest]).clamp_min(0)
         _, normal_hand = sdf_with_normals(obj.sdf, world[b, deepest])
-        inside_hand = hand.penetration_depth(pose, obj_points, rot, pos)  # (B, P_obj)
+        inside_hand = hand.penetration_depth(current, obj_points, rot, pos)  # (A, P_obj)
         depth_obj, j = inside_hand.max(dim=1)
         use_obj = depth_obj > depth_hand
         depth = torch.where(use_obj, depth_obj, depth_hand)
         normal = torch.where(use_obj[:, None], obj_normals[j], normal_hand)
-        if not bool(((table > 0) | (depth > 0)).any()):
+        moving = (table > 0) | (depth > 0)
+        if not bool(moving.any()):
             break
-        shift = torch.zeros_like(pose[:, :3])
+        zero = torch.zeros_like(table)
+        shift = torch.zeros_like(current[:, :3])
         shift[:, 2] += torch.where(table > 0, table + config.margin, zero)
         shift += torch.where(depth > 0, depth + config.margin, zero)[:, None] * normal
-        pose[:, :3] += shift
+        pose[active, :3] += shift
+        active = active[moving]
     return pose, (pose[:, :3] - start).norm(dim=-1)
 
 
