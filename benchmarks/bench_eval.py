@@ -91,7 +91,11 @@ def rollout_ratio(workers: int, n: int) -> None:
     t_bare = (time.perf_counter() - t0) * bare_steps / padded.shape[0] / longest  # unpadded
     rows = {}
     for name, early in (("ranking, to the end", False), ("ranking (early stop)", True)):
-        job.set_config(replace(job.config, rollout_stop_early=early))
+        if not hasattr(job.config, "rollout_stop_early"):  # a checkout from before it
+            if early:
+                continue
+        else:
+            job.set_config(replace(job.config, rollout_stop_early=early))
         t0 = time.perf_counter()
         res = job.rollouts(plans, place)
         sec = time.perf_counter() - t0
