@@ -1,7 +1,7 @@
 """`dexnoma eval` time per object, and the ranking's roll-outs against bare C stepping.
 
     python benchmarks/bench_eval.py [--objects procedural:4] [--methods M,...] [--workers 2]
-        [--skip-eval] [--skip-rollouts]
+        [--backend local|ray] [--skip-eval] [--skip-rollouts]
 
 Goals (issue "a push in seconds"): ``dexnoma eval`` <= 20 s per object for the five
 default methods on 2 cores; the 39 ContactDB scans in <= 15 minutes (``--objects
@@ -9,7 +9,8 @@ DIR``); ranking roll-outs >= 0.8x bare C stepping of the same pushes.
 
 1. The protocol as ``dexnoma eval --objects OBJECTS`` runs it (under the gap, 3
    directions × 5 trials, the default methods, ``--workers`` roll-out threads, no frames,
-   no metrics), in a fresh folder: wall time in total and per object.
+   no metrics; ``--backend ray``: ``--workers`` Ray tasks of one thread), in a fresh
+   folder: wall time in total and per object.
 2. On one built-in object: the Eq. 3 roll-outs of 200 planned model samples, timed three
    ways on ``--workers`` threads: bare C stepping (every push's control sequence to its
    end, one ``mujoco.rollout`` call over all of them, one ``MjData`` per thread), the
@@ -31,21 +32,26 @@ import torch
 from conditions import conditions
 
 
-def eval_time(objects: str, methods: tuple[str, ...], workers: int) -> None:
+def eval_time(objects: str, methods: tuple[str, ...], workers: int, backend: str) -> None:
     from dexnoma.eval.protocol import ProtocolConfig, run_protocol
 
-    config = ProtocolConfig(methods=methods, workers=workers, frames=False, metrics=False)
+    if backend == "ray":  # one roll-out thread per task, `workers` tasks at a time
+        config = ProtocolConfig(methods=methods, workers=1, frames=False, metrics=False)
+        kwargs = {"backend": "ray", "ray_workers": workers}
+    else:
+        config = ProtocolConfig(methods=methods, workers=workers, frames=False, metrics=False)
+        kwargs = {}
     out = tempfile.mkdtemp(prefix="bench_eval_")
     t0 = time.perf_counter()
-    result = run_protocol(objects, out, config)
+    result = run_protocol(objects, out, config, **kwargs)
     total = time.perf_counter() - t0
     n = len(result.objects)
     rate = sum(r["successes"] for r in result.records) / max(
         sum(r["num_trials"] for r in result.records), 1
     )
     print(
-        f"eval of {n} objects ({objects}), methods {','.join(methods)}, {workers} roll-out "
-        f"threads: {total:.1f} s, {total / max(n, 1):.1f} s per object (goal <= 20 s); "
+        f"eval of {n} objects ({objects}), methods {','.join(methods)}, backend {backend}, "
+        f"{workers} {'Ray workers' if backend == 'ray' else 'roll-out threads'}: {total:.1f} s, {total / max(n, 1):.1f} s per object (goal <= 20 s); "
         f"{len(result.records)} cells, success over all methods {100 * rate:.1f} %"
     )
 
@@ -122,6 +128,7 @@ def main() -> None:
     ap.add_argument("--methods", default=",".join(DEFAULT_METHODS))
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--n", type=int, default=200)
+    ap.add_argument("--backend", default="local", choices=("local", "ray"))
     ap.add_argument("--skip-eval", action="store_true")
     ap.add_argument("--skip-rollouts", action="store_true")
     args = ap.parse_args()
@@ -130,7 +137,7 @@ def main() -> None:
     if not args.skip_rollouts:
         rollout_ratio(args.workers, args.n)
     if not args.skip_eval:
-        eval_time(args.objects, tuple(args.methods.split(",")), args.workers)
+        eval_time(args.objects, tuple(args.methods.split(",")), args.workers, args.backend)
 
 
 if __name__ == "__main__":

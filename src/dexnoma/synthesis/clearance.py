@@ -119,22 +119,27 @@ def open_penetrating_fingers(hand: HandModel, pose: Tensor, obj: ObjectGeometry,
     q_open = hand.open_pose().to(pose)
     delta = (q_open - pose[:, 9:])[:, None, :] * joints[None]  # (B, F, J)
 
-    def depth(lam: Tensor) -> Tensor:  # (B, F) deepest point of each finger
-        trial = pose.clone()
-        trial[:, 9:] += (lam[..., None] * delta).sum(1)
+    def depth(p: Tensor, dlt: Tensor, lam: Tensor) -> Tensor:  # (b, F) deepest per finger
+        trial = p.clone()
+        trial[:, 9:] += (lam[..., None] * dlt).sum(1)
         rot, pos = hand.forward_kinematics(trial)
         sdf = obj.sdf(hand.points_to_frame(rot, pos, pts.link, pts.points))
         d = (config.margin - sdf).clamp_min(0)  # clear: every point ``margin`` outside
         return torch.where(point_finger[None], d[:, None, :], 0).amax(-1)
 
     zero = torch.zeros(pose.shape[0], links.shape[0], dtype=pose.dtype, device=pose.device)
-    inside = depth(zero) > 0
-    lo, hi = zero.clone(), torch.where(inside, 1.0, 0.0).to(pose)
-    for _ in range(config.open_iterations):
-        mid = 0.5 * (lo + hi)
-        clear = depth(mid) <= 0
-        hi = torch.where(inside & clear, mid, hi)
-        lo = torch.where(inside & ~clear, mid, lo)
+    inside = depth(pose, delta, zero) > 0
+    hi = torch.zeros_like(zero)
+    rows = torch.nonzero(inside.any(1)).squeeze(1)  # the others keep their fingers
+    if len(rows):
+        p, dlt, ins = pose[rows], delta[rows], inside[rows]
+        lo, up = torch.zeros_like(zero[rows]), torch.where(ins, 1.0, 0.0).to(pose)
+        for _ in range(config.open_iterations):
+            mid = 0.5 * (lo + up)
+            clear = depth(p, dlt, mid) <= 0
+            up = torch.where(ins & clear, mid, up)
+            lo = torch.where(ins & ~clear, mid, lo)
+        hi[rows] = up
     out = pose.clone()
     out[:, 9:] += (hi[..., None] * delta).sum(1)
     return out
