@@ -49,9 +49,10 @@ def eval_time(objects: str, methods: tuple[str, ...], workers: int, backend: str
     rate = sum(r["successes"] for r in result.records) / max(
         sum(r["num_trials"] for r in result.records), 1
     )
+    how = "Ray workers" if backend == "ray" else "roll-out threads"
     print(
         f"eval of {n} objects ({objects}), methods {','.join(methods)}, backend {backend}, "
-        f"{workers} {'Ray workers' if backend == 'ray' else 'roll-out threads'}: {total:.1f} s, {total / max(n, 1):.1f} s per object (goal <= 20 s); "
+        f"{workers} {how}: {total:.1f} s, {total / max(n, 1):.1f} s per object (goal <= 20 s); "
         f"{len(result.records)} cells, success over all methods {100 * rate:.1f} %"
     )
 
