@@ -235,8 +235,14 @@ def execute(
     )
 
 
-def _simulate(scene: Scene, data, control: np.ndarray, cfg: ExecuteConfig, hold_end_step: int,
-              target: np.ndarray):  # fmt: skip
+def _simulate(
+    scene: Scene,
+    data: mujoco.MjData,
+    control: np.ndarray,
+    cfg: ExecuteConfig,
+    hold_end_step: int,
+    target: np.ndarray,
+):
     """Step ``control (n, nu)`` from ``data``'s state in C: states ``(k, nstate)``, sensor
     data ``(k, nsensordata)``, the warning trouble (or ``None``) and whether it stopped
     early (then ``k < n``); ``data`` ends at the last state."""
