@@ -19,8 +19,10 @@ warning stops the roll-out and fails it (``numerical_nan`` / ``numerical_warning
 ``stop_early`` (the ranking's roll-outs, never a trial): the roll-out is stepped in chunks
 of ``stop_check_steps`` and ends as soon as its push verdict is settled: the object tilted
 past ``settled_tilt_deg`` before the hold's end (well beyond the topple bound: it is
-falling over), or the hold ended with a failed push (the retract then only adds
-collisions to a candidate that already lost). The result is judged from the state where
+falling over), or the object is farther from the target than the palm's remaining push
+travel plus the tolerance and ``settled_miss`` (the hand missed it, or lost it), or the
+hold ended with a failed push (the retract then only adds collisions to a candidate that
+already lost). The result is judged from the state where
 it stopped (``stopped_early``); the collisions are those of the simulated part. Chunks
 continue the state and warm start exactly, so a roll-out that runs to its end equals the
 unchunked one.
@@ -57,6 +59,7 @@ class ExecuteConfig:
     safety_stop: bool = True  # an arm contact or a hand–table contact fails the trial
     stop_early: bool = False  # end the roll-out once its verdict is settled (ranking only)
     settled_tilt_deg: float = 80.0
+    settled_miss: float = 0.05  # m beyond the palm's remaining travel and the tolerance
     stop_check_steps: int = 100
 
     def to_dict(self) -> dict:
@@ -171,7 +174,10 @@ def execute(
     grid = np.arange(0, n_steps, cfg.check_every)
     after = grid[step_times[grid] >= t_hold_end]
     hold_end_step = int(after[0]) + 1 if len(after) else n_steps
-    state, sens, trouble, stopped = _simulate(scene, data, control, cfg, hold_end_step, target)
+    push_steps = np.ceil(np.asarray(t_push) / model.opt.timestep)  # (2,) inf without a push
+    state, sens, trouble, stopped = _simulate(
+        scene, data, control, cfg, hold_end_step, target, push_steps
+    )
     n_steps = len(state)  # fewer when the roll-out stopped early
     checks = np.arange(0, n_steps, cfg.check_every)  # 0-based steps checked
     t = step_times[checks]
@@ -242,10 +248,12 @@ def _simulate(
     cfg: ExecuteConfig,
     hold_end_step: int,
     target: np.ndarray,
+    push_steps: np.ndarray,
 ):
     """Step ``control (n, nu)`` from ``data``'s state in C: states ``(k, nstate)``, sensor
     data ``(k, nsensordata)``, the warning trouble (or ``None``) and whether it stopped
-    early (then ``k < n``); ``data`` ends at the last state."""
+    early (then ``k < n``); ``data`` ends at the last state. ``push_steps``: the push's
+    first and last step (the palm's remaining travel at a step is read from them)."""
     model = scene.model
 
     def run(ctrl: np.ndarray):
@@ -281,6 +289,12 @@ def _simulate(
         pose = st[-1, qp][oq]
         if k < hold_end_step and tilt_deg(pose[3:]) > cfg.settled_tilt_deg:
             break  # falling over before the verdict is read
+        s0, s1 = push_steps
+        if k < hold_end_step and np.isfinite(s1) and s1 > s0:
+            travel = cfg.push_distance * float(np.clip((s1 - k) / (s1 - s0), 0.0, 1.0))
+            miss = float(np.linalg.norm((scene.object_center_at(pose) - target)[:2]))
+            if miss > travel + cfg.success_distance + cfg.settled_miss:
+                break  # farther from the target than the rest of the push can bring it
         if k == hold_end_step:
             c = scene.object_center_at(pose)
             verdict = push_outcome(
