@@ -286,6 +286,12 @@ def test_bad_input_is_a_one_line_error(menagerie_root, tmp_path, capsys, monkeyp
     rc = main(["eval", "--objects", "procedural:1:100", "--methods", "grasp-model",
                "--grasp-model", missing, "--out", str(tmp_path / "f")])  # fmt: skip
     assert rc == 2 and "no model there" in capsys.readouterr().err
+    # Ray's options without its backend, and a local Ray of no CPUs
+    assert main(["eval", *TINY, "--address", "auto", "--out", str(tmp_path / "g")]) == 2
+    assert "need --backend ray" in capsys.readouterr().err
+    rc = main(["eval", *TINY, "--backend", "ray", "--ray-workers", "0",
+               "--out", str(tmp_path / "h")])  # fmt: skip
+    assert rc == 2 and "--ray-workers 0" in capsys.readouterr().err
 
 
 def _log_line(obj: str, d: int, method: str = "fixed") -> str:
