@@ -7,7 +7,7 @@ loses at most the units in flight.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Hashable, Iterator, Sequence
 from contextlib import contextmanager
 
 from dexnoma.data.pipeline import GenerateConfig, run_unit
@@ -53,9 +53,19 @@ def run_ray(
     """Ray tasks (one CPU each). Without ``address`` Ray starts locally with ``workers`` CPUs;
     with one it joins that cluster. Shards travel back to the driver, so the workers need
     no shared filesystem (they do need the object meshes at the same paths)."""
+    tasks = {i: (u, config) for i, u in enumerate(units)}
+    for i, shard in ray_tasks(fn, tasks, workers, address):
+        yield units[i], shard
+
+
+def ray_tasks(
+    fn: Callable, tasks: dict[Hashable, tuple], workers: int | None, address: str | None = None
+) -> Iterator[tuple[Hashable, object]]:
+    """``(key, fn(*args))`` of each task ``{key: args}``, run as a Ray task with one CPU,
+    in completion order (``ray_session`` says where Ray runs)."""
     with ray_session(workers, address) as ray:
         remote = ray.remote(num_cpus=1)(fn)
-        pending = {remote.remote(u, config): u for u in units}
+        pending = {remote.remote(*args): key for key, args in tasks.items()}
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:

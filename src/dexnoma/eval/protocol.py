@@ -334,8 +334,10 @@ def run_protocol(
                 add(record)
             finish(info)
     elif work:
+        from dexnoma.data.backends import ray_tasks
+
         tasks = {e.object_id: (e, info, todo, config, methods, out) for e, info, todo in work}
-        for _, (info, records) in _run_ray(tasks, ray_workers, address):
+        for _, (info, records) in ray_tasks(_object_task, tasks, ray_workers, address):
             for record in records:
                 add(record)
             finish(info)
@@ -368,20 +370,6 @@ def _object_task(entry, info, todo, config: ProtocolConfig, methods, out) -> tup
     _preflight(replace(config, methods=tuple(methods)), shared)
     info, records = _object_cells(entry, info, todo, config, shared, methods, out)
     return info, list(records)
-
-
-def _run_ray(tasks: dict, workers: int | None, address: str | None):
-    """``(object id, (info, records))`` of each task ``{id: args of _object_task}`` as it
-    finishes, on Ray (``data.backends.ray_session``)."""
-    from dexnoma.data.backends import ray_session
-
-    with ray_session(workers, address) as ray:
-        remote = ray.remote(num_cpus=1)(_object_task)
-        pending = {remote.remote(*args): key for key, args in tasks.items()}
-        while pending:
-            finished, _ = ray.wait(list(pending), num_returns=1)
-            for ref in finished:
-                yield pending.pop(ref), ray.get(ref)
 
 
 def _progress(i: int, total: int, r: dict) -> None:

@@ -175,8 +175,12 @@ def execute(
     after = grid[step_times[grid] >= t_hold_end]
     hold_end_step = int(after[0]) + 1 if len(after) else n_steps
     push_steps = np.ceil(np.asarray(t_push) / model.opt.timestep)  # (2,) inf without a push
+
+    def judge(pose: np.ndarray) -> tuple[str, float, float, float, float]:
+        return _judge(scene, pose, c0, q0, target, cfg)
+
     state, sens, trouble, stopped = _simulate(
-        scene, data, control, cfg, hold_end_step, target, push_steps
+        scene, data, control, cfg, hold_end_step, push_steps, judge
     )
     n_steps = len(state)  # fewer when the roll-out stopped early
     checks = np.arange(0, n_steps, cfg.check_every)  # 0-based steps checked
@@ -190,7 +194,6 @@ def execute(
     hits = sens[checks[in_push], scene.sensor_hand_object] > 0
     ended = np.flatnonzero(t >= t_hold_end)
     end_pose = at[ended[0], oq] if len(ended) else state[-1, qp][oq]
-    c_end, q_end = scene.object_center_at(end_pose), end_pose[3:]
     if recorder is not None:
         replay = mujoco.MjData(model)  # `data` keeps the final state (multi-step goes on)
         phases = np.where(in_push, "push", np.where(before, "before", "after"))
@@ -200,24 +203,11 @@ def execute(
             mujoco.mj_forward(model, replay)
             recorder(replay, str(phase))
     final = data.qpos[oq].copy()
-    dist = float(np.linalg.norm((c_end - target)[:2]))
-    rot = quat_angle_deg(q0, q_end)
-    tilt = tilt_deg(q_end)  # the object starts upright, so this is yaw-invariant
-    moved = float(np.linalg.norm((c_end - c0)[:2]))
+    reason, dist, rot, tilt, moved = judge(end_pose)
     if trouble is not None:
         reason = trouble[0]
     elif not np.isfinite(final).all():
         reason = "numerical_nan"
-    else:
-        reason = push_outcome(
-            tilt,
-            rot,
-            dist,
-            moved,
-            topple_tilt_deg=cfg.topple_tilt_deg,
-            max_rotation_deg=cfg.max_rotation_deg,
-            success_distance=cfg.success_distance,
-        )
     push_reason = reason
     if cfg.safety_stop and collisions & SAFETY_COLLISIONS and not reason.startswith("numerical"):
         reason = "collision"  # a numerical failure stays one: the state itself is not to trust
@@ -241,19 +231,41 @@ def execute(
     )
 
 
+def _judge(scene: Scene, pose, c0, q0, target, cfg: ExecuteConfig):
+    """The push verdict with the object at ``pose (7,)``, having started with its centre at
+    ``c0 (3,)`` and orientation ``q0 (4,)``: ``(reason, distance to target, rotation deg,
+    tilt deg, displacement)``, distances in the table plane (m)."""
+    c = scene.object_center_at(pose)
+    dist = float(np.linalg.norm((c - target)[:2]))
+    rot = quat_angle_deg(q0, pose[3:])
+    tilt = tilt_deg(pose[3:])  # the object starts upright, so this is yaw-invariant
+    moved = float(np.linalg.norm((c - c0)[:2]))
+    reason = push_outcome(
+        tilt,
+        rot,
+        dist,
+        moved,
+        topple_tilt_deg=cfg.topple_tilt_deg,
+        max_rotation_deg=cfg.max_rotation_deg,
+        success_distance=cfg.success_distance,
+    )
+    return reason, dist, rot, tilt, moved
+
+
 def _simulate(
     scene: Scene,
     data: mujoco.MjData,
     control: np.ndarray,
     cfg: ExecuteConfig,
     hold_end_step: int,
-    target: np.ndarray,
     push_steps: np.ndarray,
+    judge: Callable[[np.ndarray], tuple[str, float, float, float, float]],
 ):
     """Step ``control (n, nu)`` from ``data``'s state in C: states ``(k, nstate)``, sensor
     data ``(k, nsensordata)``, the warning trouble (or ``None``) and whether it stopped
     early (then ``k < n``); ``data`` ends at the last state. ``push_steps``: the push's
-    first and last step (the palm's remaining travel at a step is read from them)."""
+    first and last step (the palm's remaining travel at a step is read from them);
+    ``judge(object pose)``: ``_judge`` of this execution."""
     model = scene.model
 
     def run(ctrl: np.ndarray):
@@ -273,8 +285,6 @@ def _simulate(
         return state, sens, trouble, False
     qp, _ = state_slices(model)
     oq = slice(scene.object_qpos, scene.object_qpos + 7)
-    q_start = data.qpos[oq][3:].copy()
-    c_start = data.xipos[scene.object_body].copy()
     ends = sorted({*range(cfg.stop_check_steps, n, cfg.stop_check_steps), hold_end_step, n})
     states, sensors, k = [], [], 0
     for end in ends:
@@ -286,26 +296,14 @@ def _simulate(
         k = end
         if trouble is not None or k == n:
             break
-        pose = st[-1, qp][oq]
-        if k < hold_end_step and tilt_deg(pose[3:]) > cfg.settled_tilt_deg:
+        verdict, miss, _, tilt, _ = judge(st[-1, qp][oq])
+        if k < hold_end_step and tilt > cfg.settled_tilt_deg:
             break  # falling over before the verdict is read
         s0, s1 = push_steps
         if k < hold_end_step and np.isfinite(s1) and s1 > s0:
             travel = cfg.push_distance * float(np.clip((s1 - k) / (s1 - s0), 0.0, 1.0))
-            miss = float(np.linalg.norm((scene.object_center_at(pose) - target)[:2]))
             if miss > travel + cfg.success_distance + cfg.settled_miss:
                 break  # farther from the target than the rest of the push can bring it
-        if k == hold_end_step:
-            c = scene.object_center_at(pose)
-            verdict = push_outcome(
-                tilt_deg(pose[3:]),
-                quat_angle_deg(q_start, pose[3:]),
-                float(np.linalg.norm((c - target)[:2])),
-                float(np.linalg.norm((c - c_start)[:2])),
-                topple_tilt_deg=cfg.topple_tilt_deg,
-                max_rotation_deg=cfg.max_rotation_deg,
-                success_distance=cfg.success_distance,
-            )
-            if verdict != "ok":
-                break
+        if k == hold_end_step and verdict != "ok":
+            break
     return np.concatenate(states), np.concatenate(sensors), trouble, k < n

@@ -66,11 +66,11 @@ from dexnoma.sim.scene import (
 from dexnoma.sim.trial import NumericalGuard, TrialResult, quat_angle_deg
 from dexnoma.types import pose_matrix
 
-# DexGraspBench's order of the six force directions
 PREGRASP_RULES = {
     "dexnoma": "fingers within 2 cm back off 1 cm; squeeze = 2·grasp − pre-grasp (dexnoma's)",
     "baseline": "pre-grasp = 0.9·q, squeeze = 1.1·q (DexGraspBench's baseline branch)",
 }
+# DexGraspBench's order of the six force directions
 DGB_DIRECTIONS = np.array([[-1.0, 0, 0], [1, 0, 0], [0, -1, 0], [0, 1, 0], [0, 0, -1], [0, 0, 1]])
 
 
