@@ -85,14 +85,14 @@ def test_a_free_straight_approach_skips_the_search_and_a_blocked_one_searches(pu
 
 def test_dls_path_tracking_meets_the_tolerances_and_agrees_with_mink(menagerie_root):
     from dexnoma.planning.ik import ArmIK, IKConfig
-    from dexnoma.planning.plan import _line
+    from dexnoma.planning.plan import palm_line
 
     fast, slow = ArmIK(), ArmIK(config=IKConfig(dls_iters=0))
     T0 = fast.palm_pose(fast.home)
     T0[:3, 3] += [-0.1, 0.0, -0.3]
     q0, ok = slow.solve(T0)
     assert ok
-    targets = _line(T0, np.array([0.2, 0.0, 0.0]), 0.01)
+    targets = palm_line(T0, np.array([0.2, 0.0, 0.0]), 0.01)
     path_fast, ok_fast = fast.solve_path(targets, q0)
     path_slow, ok_slow = slow.solve_path(targets, q0)
     assert ok_fast and ok_slow

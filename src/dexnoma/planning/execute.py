@@ -86,6 +86,7 @@ class ExecutionResult:
     sim_time: float = 0.0
     wall_time: float = 0.0
     stopped_early: bool = False  # a ranking roll-out ended once its verdict was settled
+    loop: dict | None = None  # closed loop: how the push ended (``planning/closed_loop.py``)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -177,20 +178,64 @@ def execute(
     push_steps = np.ceil(np.asarray(t_push) / model.opt.timestep)  # (2,) inf without a push
 
     def judge(pose: np.ndarray) -> tuple[str, float, float, float, float]:
-        return _judge(scene, pose, c0, q0, target, cfg)
+        return judge_pose(scene, pose, c0, q0, target, cfg)
 
     state, sens, trouble, stopped = _simulate(
         scene, data, control, cfg, hold_end_step, push_steps, judge
     )
-    n_steps = len(state)  # fewer when the roll-out stopped early
+    run = Recorded(state, sens, control[: len(state)], step_times[: len(state)], trouble)
+    return judge_run(
+        scene, data, run, (t_push, t_hold_end), (start_pose, c0, q0, target), cfg,
+        stopped=stopped, recorder=recorder, t_begin=t_begin, wall_start=t_start,
+    )  # fmt: skip
+
+
+@dataclass
+class Recorded:
+    """A simulated stretch: states ``(n, nstate)``, sensor data ``(n, nsensordata)`` and
+    the controls ``(n, nu)`` after each step, the steps' times ``(n,)`` (s, from the
+    start) and the warning trouble (or ``None``)."""
+
+    state: np.ndarray
+    sens: np.ndarray
+    control: np.ndarray
+    times: np.ndarray
+    trouble: tuple | None = None
+
+
+def judge_run(
+    scene: Scene,
+    data: mujoco.MjData,
+    run: Recorded,
+    spans: tuple[tuple[float, float], float],
+    start: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    cfg: ExecuteConfig,
+    stopped: bool = False,
+    recorder: Callable[[mujoco.MjData, str], None] | None = None,
+    t_begin: float = 0.0,
+    wall_start: float | None = None,
+    loop: dict | None = None,
+) -> ExecutionResult:
+    """The ``ExecutionResult`` of a simulated run (open or closed loop): the push verdict
+    at the first checked state at or after the hold's end, the collisions of the checked
+    states, the safety stop. ``spans``: ``((push start, push end), hold end)`` in the
+    run's times; ``start``: the object's start pose ``(7,)``, centre ``(3,)``,
+    orientation ``(4,)`` and the target ``(3,)``; ``data`` holds the last state."""
+    model = scene.model
+    (t_push, t_hold_end) = spans
+    start_pose, c0, q0, target = start
+    state, sens = run.state, run.sens
+    n_steps = len(state)
+    oq = slice(scene.object_qpos, scene.object_qpos + 7)
     checks = np.arange(0, n_steps, cfg.check_every)  # 0-based steps checked
-    t = step_times[checks]
+    t = run.times[checks]
     in_push = (t_push[0] <= t) & (t <= t_push[1])
     before = t < t_push[0]
     qp, _ = state_slices(model)
     at = state[checks, qp]  # (K, nq)
     collisions = _collision_names(scene, sens[checks], cfg.collision_depth, before)
-    track_err = float(np.abs(at[:, scene.arm_qpos] - targets[checks]).max()) if len(t) else 0.0
+    targets = run.control[checks][:, scene.arm_ctrl]
+    track_err = float(np.abs(at[:, scene.arm_qpos] - targets).max()) if len(t) else 0.0
     hits = sens[checks[in_push], scene.sensor_hand_object] > 0
     ended = np.flatnonzero(t >= t_hold_end)
     end_pose = at[ended[0], oq] if len(ended) else state[-1, qp][oq]
@@ -199,13 +244,13 @@ def execute(
         phases = np.where(in_push, "push", np.where(before, "before", "after"))
         for k, phase in zip(checks, phases, strict=True):
             mujoco.mj_setState(model, replay, state[k], STATE_SPEC)
-            mujoco.mj_setState(model, replay, control[k], ACTUATORS)
+            mujoco.mj_setState(model, replay, run.control[k], ACTUATORS)
             mujoco.mj_forward(model, replay)
             recorder(replay, str(phase))
     final = data.qpos[oq].copy()
-    reason, dist, rot, tilt, moved = judge(end_pose)
-    if trouble is not None:
-        reason = trouble[0]
+    reason, dist, rot, tilt, moved = judge_pose(scene, end_pose, c0, q0, target, cfg)
+    if run.trouble is not None:
+        reason = run.trouble[0]
     elif not np.isfinite(final).all():
         reason = "numerical_nan"
     push_reason = reason
@@ -226,12 +271,13 @@ def execute(
         initial_object_pose=start_pose,
         final_object_pose=final,
         sim_time=float(data.time) - t_begin,
-        wall_time=time.perf_counter() - t_start,
+        wall_time=0.0 if wall_start is None else time.perf_counter() - wall_start,
         stopped_early=stopped,
+        loop=loop,
     )
 
 
-def _judge(scene: Scene, pose, c0, q0, target, cfg: ExecuteConfig):
+def judge_pose(scene: Scene, pose, c0, q0, target, cfg: ExecuteConfig):
     """The push verdict with the object at ``pose (7,)``, having started with its centre at
     ``c0 (3,)`` and orientation ``q0 (4,)``: ``(reason, distance to target, rotation deg,
     tilt deg, displacement)``, distances in the table plane (m)."""
@@ -252,6 +298,21 @@ def _judge(scene: Scene, pose, c0, q0, target, cfg: ExecuteConfig):
     return reason, dist, rot, tilt, moved
 
 
+def roll(model: mujoco.MjModel, data: mujoco.MjData, control: np.ndarray):
+    """Step ``control (n, nu)`` from ``data``'s state in C (``mujoco.rollout``): states
+    ``(n, nstate)``, sensor data ``(n, nsensordata)`` and the warning trouble (or
+    ``None``); ``data`` ends at the last step, its warm start continued exactly."""
+    st, se = mj_rollout.rollout(
+        model,
+        data,
+        get_state(model, data)[None],
+        control[None],
+        control_spec=ACTUATORS,
+        initial_warmstart=data.qacc_warmstart.copy()[None],
+    )
+    return st[0], se[0], warning_trouble(warning_names(data))
+
+
 def _simulate(
     scene: Scene,
     data: mujoco.MjData,
@@ -265,23 +326,12 @@ def _simulate(
     data ``(k, nsensordata)``, the warning trouble (or ``None``) and whether it stopped
     early (then ``k < n``); ``data`` ends at the last state. ``push_steps``: the push's
     first and last step (the palm's remaining travel at a step is read from them);
-    ``judge(object pose)``: ``_judge`` of this execution."""
+    ``judge(object pose)``: ``judge_pose`` of this execution."""
     model = scene.model
-
-    def run(ctrl: np.ndarray):
-        st, se = mj_rollout.rollout(
-            model,
-            data,
-            get_state(model, data)[None],
-            ctrl[None],
-            control_spec=ACTUATORS,
-            initial_warmstart=data.qacc_warmstart.copy()[None],  # continue exactly
-        )
-        return st[0], se[0], warning_trouble(warning_names(data))  # `data` holds the last step
 
     n = len(control)
     if not cfg.stop_early:
-        state, sens, trouble = run(control)
+        state, sens, trouble = roll(model, data, control)
         return state, sens, trouble, False
     qp, _ = state_slices(model)
     oq = slice(scene.object_qpos, scene.object_qpos + 7)
@@ -290,7 +340,7 @@ def _simulate(
     for end in ends:
         if end <= k:
             continue
-        st, se, trouble = run(control[k:end])
+        st, se, trouble = roll(model, data, control[k:end])
         states.append(st)
         sensors.append(se)
         k = end

@@ -115,7 +115,7 @@ def plans_digest(plans: list[CandidatePlan]) -> str:
     return h.hexdigest()
 
 
-def _line(T0: np.ndarray, offset: np.ndarray, step: float) -> np.ndarray:
+def palm_line(T0: np.ndarray, offset: np.ndarray, step: float) -> np.ndarray:
     """Poses ``(K, 4, 4)`` from just after ``T0`` to ``T0`` shifted by ``offset`` (world)."""
     n = max(1, int(np.ceil(np.linalg.norm(offset) / step)))
     out = np.repeat(T0[None], n, axis=0)
@@ -184,8 +184,8 @@ class CandidatePlanner:
         c, ik = self.config, self.ik
         T = T_pre.copy()
         T[:3, 3] += c.push_distance * u
-        back = _line(T, -c.retract_back * u, c.descend_step)
-        up = _line(back[-1], np.array([0.0, 0.0, c.retract_up]), c.descend_step)
+        back = palm_line(T, -c.retract_back * u, c.descend_step)
+        up = palm_line(back[-1], np.array([0.0, 0.0, c.retract_up]), c.descend_step)
         path, ok = ik.solve_path(np.concatenate([back, up]), q_end)
         if not ok or self.checker.first_collision(path, hand_object=np.inf) is not None:
             return np.zeros((0, 7))
@@ -205,7 +205,7 @@ class CandidatePlanner:
         hit = checker.collides(q_pre, hand_object=c.pre_contact_penetration)
         if hit is not None:
             return self._fail(plan, "pre_contact_collision", hit)
-        push, ok = ik.solve_path(_line(T_pre, c.push_distance * u, c.push_step), q_pre)
+        push, ok = ik.solve_path(palm_line(T_pre, c.push_distance * u, c.push_step), q_pre)
         if not ok:
             return self._fail(plan, "push_ik_failed", f"waypoint {len(push)}")
         steps = np.abs(np.diff(np.vstack([q_pre, push]), axis=0)).max(axis=1)
@@ -216,7 +216,7 @@ class CandidatePlanner:
             return self._fail(plan, "push_collision", f"{hit[1]} at waypoint {hit[0]}")
         # approach pose: back along -u and up; the descent is solved from H outwards
         offset = -c.approach_back * u + np.array([0.0, 0.0, c.approach_up])
-        back, ok = ik.solve_path(_line(T_pre, offset, c.descend_step), q_pre)
+        back, ok = ik.solve_path(palm_line(T_pre, offset, c.descend_step), q_pre)
         if not ok:
             return self._fail(plan, "approach_ik_failed")
         descend = np.vstack([back[::-1][1:], q_pre[None]])

@@ -84,7 +84,7 @@ def _quintic(s: np.ndarray) -> np.ndarray:
     return s**3 * (10 - 15 * s + 6 * s**2)
 
 
-def _free_segment(path: np.ndarray, cfg: TimingConfig) -> np.ndarray:
+def free_segment(path: np.ndarray, cfg: TimingConfig) -> np.ndarray:
     """Samples ``(N, 7)`` from waypoints ``path (K, 7)``, a quintic per waypoint pair."""
     out = []
     for a, b in zip(path[:-1], path[1:], strict=True):
@@ -122,7 +122,7 @@ def time_plan(
     chunks: list[tuple[str, np.ndarray]] = []
     q = plan.approach[0]
     chunks.append(("settle", np.repeat(q[None], max(1, round(cfg.settle_time / cfg.dt)), 0)))
-    chunks.append(("approach", _free_segment(plan.approach, cfg)))
+    chunks.append(("approach", free_segment(plan.approach, cfg)))
     q = plan.approach[-1]
     chunks.append(
         (
@@ -137,7 +137,7 @@ def time_plan(
     q = plan.push[-1]
     chunks.append(("hold", np.repeat(q[None], max(1, round(cfg.hold_time / cfg.dt)), 0)))
     if len(plan.retract):
-        chunks.append(("retract", _free_segment(np.vstack([q[None], plan.retract]), cfg)))
+        chunks.append(("retract", free_segment(np.vstack([q[None], plan.retract]), cfg)))
     arm, phases, k = [], [], 0
     for name, samples in chunks:
         arm.append(samples)
