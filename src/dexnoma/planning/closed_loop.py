@@ -378,6 +378,7 @@ def execute_closed(
         max_lateral=round(max_lateral, 4),
         target_xy=[round(float(v), 5) for v in goal],
         tracked_start_xy=[round(float(v), 5) for v in c_start],
+        tracked_start_pose=[round(float(v), 6) for v in seen_start],
         tracked_final_xy=[round(float(v), 5) for v in seen_end_c],
         tracked_distance=round(float(np.linalg.norm(seen_end_c - goal)), 4),
         tracked_tilt_deg=round(tilt_deg(seen_end[3:]), 2),

@@ -13,6 +13,11 @@
    ``rank="first"`` the first feasible one (a single fixed pose).
 3. Execute the chosen plan on ``actual`` (the object's true placement; default the
    nominal one the plans were made for) and judge it by the paper's criteria.
+
+With ``closed_loop`` the ranking's roll-outs and the execution run the feedback push
+(``planning/closed_loop.py``) with ``loop``'s controller and tracker; each ranking sees
+one tracker draw (``tracker_seed``), the same for every candidate. The default is the
+paper's open-loop replay.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import mujoco
 import numpy as np
 
 from dexnoma.errors import ConfigError
+from dexnoma.planning.closed_loop import LoopConfig, PushController, execute_closed
 from dexnoma.planning.execute import ExecuteConfig, ExecutionResult, execute
 from dexnoma.planning.plan import CandidatePlan, CandidatePlanner, PlanConfig
 from dexnoma.planning.robot import ArmConfig
@@ -33,6 +39,7 @@ from dexnoma.planning.world import ObjectPlacement, table_direction
 from dexnoma.ranking.score import RankConfig, mean_terms, select
 from dexnoma.sim.parallel import default_workers
 from dexnoma.sim.scene import Scene, SceneConfig
+from dexnoma.sim.tracker import PoseTracker
 
 RANK_MODES = ("eq3", "random", "first")
 
@@ -51,12 +58,15 @@ class PushJobConfig:
     workers: int | None = None
     seed: int = 0
     rollout_stop_early: bool = True  # a ranking roll-out ends once its verdict is settled
+    closed_loop: bool = False  # rank and execute the feedback push (planning/closed_loop.py)
+    loop: LoopConfig = field(default_factory=LoopConfig)
 
     def validate(self) -> None:
         if self.rank_mode not in RANK_MODES:
             raise ConfigError(f"unknown ranking {self.rank_mode!r}; valid: {', '.join(RANK_MODES)}")
         self.rank.validate()
         self.arm.validate()
+        self.loop.validate()
 
     def with_push_distance(self, distance: float) -> PushJobConfig:
         """The same job for a push of ``distance`` m (multi-step segments)."""
@@ -157,6 +167,11 @@ class PushJob:
         seed = self.config.seed
         return [self.planner.plan(p, u_world, q_start=q_start, seed=seed) for p in candidates]
 
+    def controller(self) -> PushController:
+        """The feedback push's controller, its object model this job's (planning) scene."""
+        c = self.config
+        return PushController(self.scene, c.loop, c.arm, c.plan.ik, c.timing)
+
     def timed(self, plan: CandidatePlan) -> JointTrajectory:
         c = self.config.plan
         steps = {"descend": c.descend_step, "push": c.push_step}
@@ -167,6 +182,7 @@ class PushJob:
         plans: list[CandidatePlan],
         placement: ObjectPlacement,
         scene: Scene | None = None,
+        tracker_seed: int = 0,
     ) -> list[ExecutionResult | None]:
         """Simulate every feasible plan with the arm (threads); ``None`` for infeasible.
 
@@ -174,16 +190,23 @@ class PushJob:
         planner, and skipping it halves the simulated time), and with
         ``rollout_stop_early`` ends once its verdict is settled (``ExecuteConfig``).
         ``scene``: the world to simulate in (default this job's; a perturbed copy for
-        ranking under a gap)."""
+        ranking under a gap). With ``closed_loop`` every roll-out runs the feedback push
+        with the tracker stream ``tracker_seed`` (the same draw for every candidate)."""
         idx = [i for i, p in enumerate(plans) if p.feasible]
         workers = default_workers() if self.config.workers is None else self.config.workers
         scene = self.scene if scene is None else scene
         config = replace(self.config.execute, stop_early=self.config.rollout_stop_early)
+        controller = self.controller() if self.config.closed_loop else None
+        planned = self.planner.placement
 
         def one(i: int) -> ExecutionResult:
             p = plans[i]
             traj = self.timed(p).starting_at("descend")  # the approach is checked already
-            return execute(scene, traj, placement, p.u_world, config)
+            if controller is None:
+                return execute(scene, traj, placement, p.u_world, config)
+            tracker = PoseTracker(self.config.loop.tracker, tracker_seed)
+            return execute_closed(scene, controller, p, traj, p.u_world, config, tracker,
+                                  planned, placement=placement)  # fmt: skip
 
         out: list[ExecutionResult | None] = [None] * len(plans)
         if workers <= 1 or len(idx) <= 1:
@@ -227,6 +250,8 @@ class PushJob:
         data: mujoco.MjData | None = None,
         recorder=None,
         execute_scene: Scene | None = None,
+        tracker: PoseTracker | None = None,
+        target_xy: np.ndarray | None = None,
     ) -> PushOutcome:
         """Plan, rank and execute a push of ``placement``'s object along ``u_world``.
 
@@ -234,10 +259,27 @@ class PushJob:
         ``MjData`` of this job's scene to continue (multi-step); the execution then starts
         from its state instead of a reset. ``execute_scene``: the world that executes
         (the true mesh, perturbed physics: ``dexnoma.sim.reality``); default this job's.
+        With ``closed_loop``: ``tracker`` is the execution's pose stream (default one of
+        stream ``seed + 1``), ``target_xy`` the goal of its centre (default the tracked
+        start + the push distance), and the ranking's roll-outs see stream ``seed``.
         """
+        outcome = self.decide(candidates, u_world, placement or ObjectPlacement(), q_start)
+        return self.execute_chosen(
+            outcome, actual or placement or ObjectPlacement(), data=data, recorder=recorder,
+            scene=execute_scene, tracker=tracker, target_xy=target_xy,
+        )  # fmt: skip
+
+    def decide(
+        self,
+        candidates: np.ndarray,
+        u_world,
+        placement: ObjectPlacement,
+        q_start: np.ndarray | None = None,
+    ) -> PushOutcome:
+        """Plan ``candidates (N, 9 + J)`` for ``placement`` and rank them: the outcome
+        without its execution (``execute_chosen`` runs it)."""
         cfg = self.config
         u = table_direction(u_world)
-        placement = placement or ObjectPlacement()
         candidates = np.asarray(candidates, dtype=np.float64)
         if candidates.ndim != 2 or candidates.shape[0] == 0:
             raise ConfigError("push needs at least one candidate pose (N, 25)")
@@ -249,16 +291,41 @@ class PushJob:
         scores = np.full(len(plans), np.nan)
         t0 = time.perf_counter()
         if cfg.rank_mode == "eq3":
-            terms, scores = self.score(plans, [self.rollouts(plans, placement)], u)
+            rolls = self.rollouts(plans, placement, tracker_seed=cfg.seed)
+            terms, scores = self.score(plans, [rolls], u)
         chosen = self.choose(plans, scores)
         timings["rank"] = time.perf_counter() - t0
-        traj = result = None
-        if chosen is not None:
-            t0 = time.perf_counter()
-            traj = self.timed(plans[chosen])
-            scene = self.scene if execute_scene is None else execute_scene
+        return PushOutcome(plans, terms, scores, chosen, None, None, timings)
+
+    def execute_chosen(
+        self,
+        outcome: PushOutcome,
+        actual: ObjectPlacement,
+        data: mujoco.MjData | None = None,
+        recorder=None,
+        scene: Scene | None = None,
+        tracker: PoseTracker | None = None,
+        target_xy: np.ndarray | None = None,
+    ) -> PushOutcome:
+        """``outcome`` with its chosen plan executed (``run``'s arguments); unchanged when
+        nothing was feasible."""
+        cfg = self.config
+        if outcome.chosen is None:
+            return outcome
+        t0 = time.perf_counter()
+        plan = outcome.plans[outcome.chosen]
+        traj = self.timed(plan)
+        scene = self.scene if scene is None else scene
+        if cfg.closed_loop:
+            tracker = tracker or PoseTracker(cfg.loop.tracker, cfg.seed + 1)
+            result = execute_closed(
+                scene, self.controller(), plan, traj, plan.u_world, cfg.execute, tracker,
+                self.planner.placement, placement=actual, data=data, target_xy=target_xy,
+                recorder=recorder,
+            )  # fmt: skip
+        else:
             result = execute(
-                scene, traj, actual or placement, u, cfg.execute, recorder=recorder, data=data
+                scene, traj, actual, plan.u_world, cfg.execute, recorder=recorder, data=data
             )
-            timings["execute"] = time.perf_counter() - t0
-        return PushOutcome(plans, terms, scores, chosen, traj, result, timings)
+        timings = dict(outcome.timings, execute=time.perf_counter() - t0)
+        return replace(outcome, trajectory=traj, execution=result, timings=timings)

@@ -1,0 +1,101 @@
+"""Episodes with recovery: an off-target push is followed by one that reaches the goal, a
+topple ends the episode, and the loop is deterministic."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from dexnoma.planning.episode import EpisodeConfig, run_episode
+from dexnoma.planning.world import ObjectPlacement
+from dexnoma.sim.reality import PhysicsDraw, perturbed_scene
+from dexnoma.sim.tracker import PoseTracker, TrackerConfig
+
+U = np.array([1.0, 0.0, 0.0])
+
+
+def _job(box_dims):
+    from dexnoma.planning.push import PushJob, PushJobConfig
+
+    mesh = trimesh.creation.box(box_dims)
+    mesh.apply_translation((0.0, 0.0, box_dims[2] / 2))
+    return PushJob(mesh, [mesh], PushJobConfig(closed_loop=True, rank_mode="first")), mesh
+
+
+@pytest.fixture(scope="module")
+def wide_box(menagerie_root):
+    return _job((0.06, 0.14, 0.08))
+
+
+@pytest.fixture(scope="module")
+def tall_box(menagerie_root):
+    return _job((0.04, 0.04, 0.25))
+
+
+def _spatula_fn(allegro, mesh):
+    from dexnoma.baselines.fixed import spatula_pose
+
+    vertices = np.asarray(mesh.vertices)
+    return lambda placement, u_obj, k: spatula_pose(allegro, vertices, u_obj)[None]
+
+
+def test_recovery_turns_an_off_target_push_into_a_success(wide_box, allegro):
+    job, mesh = wide_box
+    world = perturbed_scene(job.scene, PhysicsDraw(com_shift=(0.0, -0.015)))
+    actual = ObjectPlacement(0.01, -0.02, math.radians(10.0))  # not where it was believed
+    fn = _spatula_fn(allegro, mesh)
+    args = (job, fn, world, ObjectPlacement(), actual, U, PoseTracker(TrackerConfig(), 3))
+    once = run_episode(*args[:-1], PoseTracker(TrackerConfig(), 3), EpisodeConfig(max_pushes=1))
+    assert not once.success and once.reason == "off_target" and once.end == "max_pushes"
+    assert once.pushes[0].loop["stop"] == "lost"  # it slid off the palm, and the loop saw it
+    result = run_episode(*args)
+    assert result.success, result.summary()
+    assert len(result.pushes) == 2 and result.end == "reached"
+    assert result.distance_to_target < 0.03 and result.tracked_distance < 0.025
+    # the second push was planned for where the tracker saw the object, aimed at the goal
+    second = result.outcomes[1].plans[0]
+    assert np.linalg.norm(second.u_world[:2] - U[:2]) > 0.05
+    assert job.config.execute.push_distance == pytest.approx(0.2)  # the job is restored
+
+
+def test_a_topple_ends_the_episode(tall_box, allegro):
+    job, mesh = tall_box
+    world = perturbed_scene(job.scene, PhysicsDraw(friction_object=2.0))
+    result = run_episode(job, _spatula_fn(allegro, mesh), world, ObjectPlacement(),
+                         ObjectPlacement(), U, PoseTracker(TrackerConfig(), 3))  # fmt: skip
+    assert result.end == "toppled" and result.reason == "toppled"
+    assert len(result.pushes) == 1 and result.tilt_deg > 45.0
+
+
+def test_an_episode_is_a_function_of_its_seeds(wide_box, allegro):
+    job, mesh = wide_box
+    world = perturbed_scene(job.scene, PhysicsDraw(com_shift=(0.0, -0.015)))
+    actual = ObjectPlacement(0.01, -0.02, math.radians(10.0))
+    runs = [
+        run_episode(
+            job,
+            _spatula_fn(allegro, mesh),
+            world,
+            ObjectPlacement(),
+            actual,
+            U,
+            PoseTracker(TrackerConfig(), 3),
+        )  # fmt: skip
+        for _ in range(2)
+    ]
+    a, b = (r.summary() for r in runs)
+    a.pop("seconds"), b.pop("seconds")
+    assert a == b
+
+
+def test_an_episode_needs_a_closed_loop_job(push_job, allegro, box_mesh):
+    from dexnoma.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="closed-loop"):
+        run_episode(push_job, _spatula_fn(allegro, box_mesh), push_job.scene, ObjectPlacement(),
+                    ObjectPlacement(), U, PoseTracker(TrackerConfig(), 0))  # fmt: skip
+    with pytest.raises(ConfigError, match="max-pushes"):
+        EpisodeConfig(max_pushes=0).validate()
