@@ -4,6 +4,7 @@ topple ends the episode, and the loop is deterministic."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -47,11 +48,19 @@ def test_recovery_turns_an_off_target_push_into_a_success(wide_box, allegro):
     world = perturbed_scene(job.scene, PhysicsDraw(com_shift=(0.0, -0.015)))
     actual = ObjectPlacement(0.01, -0.02, math.radians(10.0))  # not where it was believed
     fn = _spatula_fn(allegro, mesh)
-    args = (job, fn, world, ObjectPlacement(), actual, U, PoseTracker(TrackerConfig(), 3))
-    once = run_episode(*args[:-1], PoseTracker(TrackerConfig(), 3), EpisodeConfig(max_pushes=1))
+    cands = fn(None, U, 0)
+    first = job.decide(cands, U, ObjectPlacement())  # planned for where it is believed
+    blind = EpisodeConfig(retarget_xy=np.inf, retarget_yaw_deg=np.inf)  # keep that plan
+
+    def episode(config):
+        return run_episode(job, fn, world, ObjectPlacement(), actual, U,
+                           PoseTracker(TrackerConfig(), 3), config, first=first,
+                           candidates=cands)  # fmt: skip
+
+    once = episode(replace(blind, max_pushes=1))
     assert not once.success and once.reason == "off_target" and once.end == "max_pushes"
     assert once.pushes[0].loop["stop"] == "lost"  # it slid off the palm, and the loop saw it
-    result = run_episode(*args)
+    result = episode(blind)
     assert result.success, result.summary()
     assert len(result.pushes) == 2 and result.end == "reached"
     assert result.distance_to_target < 0.03 and result.tracked_distance < 0.025
@@ -59,6 +68,10 @@ def test_recovery_turns_an_off_target_push_into_a_success(wide_box, allegro):
     second = result.outcomes[1].plans[0]
     assert np.linalg.norm(second.u_world[:2] - U[:2]) > 0.05
     assert job.config.execute.push_distance == pytest.approx(0.2)  # the job is restored
+    # looking before the first push re-targets the shared plan to the tracked placement
+    seen = episode(EpisodeConfig())
+    assert seen.success and len(seen.pushes) == 1
+    assert not np.allclose(seen.outcomes[0].plans[0].T_world_palm, first.plans[0].T_world_palm)
 
 
 def test_a_topple_ends_the_episode(tall_box, allegro):

@@ -14,6 +14,9 @@
 - ``dexnoma-raw``: the same draws as sampled, ranked like ``dexnoma`` (the clearance
   ablation);
 - ``noranking``: the same samples, a random feasible one (the "w/o ranking" ablation);
+- ``dexnoma-closed``, ``noranking-closed``: the same samples and choice rule, but ranked
+  (``dexnoma-closed``) and executed closed loop: the feedback push with the tracker and
+  recovery pushes (``planning/closed_loop.py``, ``planning/episode.py``);
 - ``fixed``: the flat "spatula" pose behind the object (one candidate);
 - ``nn``: the successful poses of the training unit with the closest BPS, a random
   feasible one (``baselines/nearest.py``; needs a dataset: ``nearest.attach_dataset``);
@@ -121,6 +124,7 @@ class Method:
     description: str
     score: str | None = None
     worlds: bool = False
+    closed: bool = False  # the feedback push and recovery (planning/episode.py)
 
 
 def raw_model_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
@@ -191,6 +195,20 @@ METHODS: dict[str, Method] = {
     ),
     "noranking": Method(
         "noranking", model_candidates, "random", "diffusion samples, a random feasible one"
+    ),
+    "dexnoma-closed": Method(
+        "dexnoma-closed",
+        model_candidates,
+        "eq3",
+        "diffusion samples, Eq. 3 ranking of closed-loop roll-outs, feedback push and recovery",
+        closed=True,
+    ),
+    "noranking-closed": Method(
+        "noranking-closed",
+        model_candidates,
+        "random",
+        "diffusion samples, a random feasible one, feedback push and recovery",
+        closed=True,
     ),
     "fixed": Method("fixed", fixed_candidates, "first", "a flat spatula hand behind the object"),
     "nn": Method(

@@ -39,6 +39,41 @@ def trial_dict(i: int, placement, result, world=None) -> dict:
     return out
 
 
+def episode_trial_dict(i: int, placement, episode, world=None) -> dict:
+    """One closed-loop trial: ``trial_dict``'s fields for the episode's end (judged
+    against the true start), its pushes, how it ended and what the tracker saw."""
+    if episode is None:
+        return trial_dict(i, placement, None, world)
+    out = {"index": i, "placement": {k: round(v, 5) for k, v in placement.to_dict().items()}}
+    if world is not None:
+        out["world"] = world.to_dict()
+    pushes = episode.pushes
+    out.update(
+        success=bool(episode.success),
+        reason=episode.reason,
+        distance_to_target=round(float(episode.distance_to_target), 4),
+        rotation_deg=round(float(episode.rotation_deg), 2),
+        tilt_deg=round(float(episode.tilt_deg), 2),
+        collision=bool(episode.collisions),
+        collisions=list(episode.collisions),
+        contact_fraction=round(float(pushes[0].hand_object_contact_fraction), 3) if pushes else 0.0,
+        num_pushes=len(pushes),
+        end=episode.end,
+        episode_sim_time=round(float(episode.sim_time), 3),
+        tracked_distance_to_target=round(float(episode.tracked_distance), 4),
+        pushes=[
+            {
+                "reason": r.reason,
+                "stop": (r.loop or {}).get("stop"),
+                "distance_to_target": round(float(r.distance_to_target), 4),
+                "travel": (r.loop or {}).get("travel"),
+            }  # fmt: skip
+            for r in pushes
+        ],
+    )
+    return out
+
+
 def predicted(results: list) -> dict | None:
     """What the ranking's roll-out(s) of the chosen plan predicted: ``p_success`` (the
     fraction of roll-outs that succeeded), mean ``l_goal`` (m) and the roll-outs' count."""

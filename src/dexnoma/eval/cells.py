@@ -35,6 +35,7 @@ import numpy as np
 
 from dexnoma.errors import ConfigError, DexnomaError
 from dexnoma.eval.cell_parts import (
+    episode_trial_dict,
     pose_metrics,
     predicted,
     provenance,
@@ -45,9 +46,12 @@ from dexnoma.eval.cell_parts import (
 from dexnoma.eval.config import (
     ProtocolConfig,
     cell_seed,
+    hash_seed,
     perception_seed,
     rank_scales,
+    rank_tracker_seed,
     rank_worlds,
+    tracker_seed,
     trial_placements,
     trial_worlds,
 )
@@ -170,7 +174,14 @@ class ObjectRun:
         return self._rank_scenes
 
     def _rollouts(self, method, d: int, plans) -> tuple[list[list], float]:
-        """The ranking roll-outs of every feasible plan: one list per world."""
+        """The ranking roll-outs of every feasible plan: one list per world (closed loop:
+        the feedback push with the ranking's own tracker stream)."""
+        if method.closed:
+            stream = rank_tracker_seed(self.config.seed, self.entry.object_id, d)
+            return self._cached(
+                ("rollout-closed", method.candidates, d),
+                lambda: [self.job.rollouts(plans, self.nominal, tracker_seed=stream)],
+            )
         if not method.worlds:
             return self._cached(
                 ("rollout", method.candidates, d),
@@ -247,8 +258,9 @@ class ObjectRun:
             record.update(provenance(name, cfg, self.ctx))
             score = rank_config(method.score or cfg.rank, self.base.rank)
             self.job.set_config(
-                replace(self.base, rank_mode=method.rank_mode, seed=seed, rank=score)
-            )
+                replace(self.base, rank_mode=method.rank_mode, seed=seed, rank=score,
+                        closed_loop=method.closed, loop=cfg.loop)
+            )  # fmt: skip
             plans, timings["plan"] = self._plans(method, d, candidates, u)
             record["plans_digest"] = plans_digest(plans)
             record["num_time_capped"] = sum(p.time_capped for p in plans)
@@ -265,23 +277,29 @@ class ObjectRun:
             return record
         results: list = [None] * len(placements)
         traj = None
+        outcome = PushOutcome(plans, terms, scores, chosen, None, None, timings)
         if chosen is not None:
             t1 = time.perf_counter()
             traj = self.job.timed(plans[chosen])
             scenes = self._trial_scenes(d, worlds)
-            results = [
-                execute(scenes[i], traj, pl, u, self.job.config.execute)
-                for i, pl in enumerate(placements)
-            ]
+            if method.closed:
+                results = self._episodes(
+                    method, d, u, outcome, candidates, placements, scenes, seed
+                )
+            else:
+                results = [
+                    execute(scenes[i], traj, pl, u, self.job.config.execute)
+                    for i, pl in enumerate(placements)
+                ]
             timings["execute"] = time.perf_counter() - t1
             record["predicted"] = self._predicted(method, d, plans, chosen, rolls)
-        outcome = PushOutcome(plans, terms, scores, chosen, traj, results[0], timings)
         summary = outcome.summary()
         keys = ("num_candidates", "num_feasible", "infeasible_reasons", "chosen")
         record.update({k: summary[k] for k in (*keys, "chosen_score", "chosen_terms")})
         record["feasible"] = chosen is not None
+        as_dict = episode_trial_dict if method.closed else trial_dict
         record["trials"] = [
-            trial_dict(i, pl, r, w)
+            as_dict(i, pl, r, w)
             for i, (pl, r, w) in enumerate(zip(placements, results, worlds, strict=True))
         ]
         record["successes"] = int(sum(t["success"] for t in record["trials"]))
@@ -291,7 +309,8 @@ class ObjectRun:
                 hand = self.ctx.hand()
                 record["metrics"] = pose_metrics(hand, self.seen, self._sdf, candidates, chosen)
             if cfg.frames and self.shared.frames_ok:
-                record["frames"] = self._frames(record, plans[chosen], traj, results[0],
+                first = results[0].pushes[-1] if method.closed else results[0]
+                record["frames"] = self._frames(record, plans[chosen], traj, first,
                                                 placements[0], u_world)  # fmt: skip
         record["seconds"] = {k: round(v, 3) for k, v in timings.items()}
         record["seconds"]["sample"] = round(latency, 3)
@@ -303,11 +322,44 @@ class ObjectRun:
         world(s); for a method that does not rank, the shared roll-outs of its source or
         one roll-out of the chosen plan."""
         if rolls is None:
-            shared = self._cache.get(("rollout", method.candidates, d))
+            kind = "rollout-closed" if method.closed else "rollout"
+            shared = self._cache.get((kind, method.candidates, d))
             if shared is None:
-                return predicted(self.job.rollouts([plans[chosen]], self.nominal))
+                stream = rank_tracker_seed(self.config.seed, self.entry.object_id, d)
+                one = self.job.rollouts([plans[chosen]], self.nominal, tracker_seed=stream)
+                return predicted(one)
             rolls = shared[0]
         return predicted([w[chosen] for w in rolls])
+
+    def _episodes(self, method, d, u, outcome, candidates, placements, scenes, seed) -> list:
+        """One closed-loop episode per trial (``planning/episode.py``): the cell's chosen
+        plan first, then recovery pushes sampled by ``method`` at the tracked pose; the
+        tracker streams are the trial's, the same for every closed-loop method."""
+        from dexnoma.planning.episode import EpisodeConfig, run_episode
+        from dexnoma.sim.tracker import PoseTracker
+
+        cfg, oid = self.config, self.entry.object_id
+        episodes = []
+        for i, pl in enumerate(placements):
+
+            def recover(placement, u_obj, k, i=i):
+                return method.candidates(self.ctx, u_obj, cfg.n, hash_seed("recover", seed, i, k))
+
+            tracker = PoseTracker(cfg.loop.tracker, tracker_seed(cfg.seed, oid, d, i))
+            episodes.append(
+                run_episode(
+                    self.job,
+                    recover,
+                    scenes[i],
+                    self.nominal,
+                    pl,
+                    u,
+                    tracker,
+                    EpisodeConfig(max_pushes=cfg.max_pushes),
+                    first=outcome,
+                )  # fmt: skip
+            )
+        return episodes
 
     def _frames(self, record, plan, traj, ex, placement, u_world) -> dict:
         try:

@@ -20,6 +20,7 @@ import numpy as np
 
 from dexnoma.errors import ConfigError
 from dexnoma.eval.defaults import DEFAULT_METHODS
+from dexnoma.planning.closed_loop import LoopConfig
 from dexnoma.sim.reality import PhysicsDraw, RealityGap, draw_physics
 
 
@@ -43,7 +44,8 @@ class ProtocolConfig:
     ``frames``: render the first trial of every feasible cell; ``metrics``: survey metrics
     of the chosen pose; ``reality``: the gap between the planning and the executing world
     (``dexnoma.sim.reality``); ``rank``: the score of ``dexnoma`` and ``dexnoma-robust``
-    (``eq3`` or ``eq3+fail``); ``rank_worlds``: K, the sampled worlds of ``dexnoma-robust``.
+    (``eq3`` or ``eq3+fail``); ``rank_worlds``: K, the sampled worlds of ``dexnoma-robust``;
+    ``loop`` (the feedback push and its tracker) and ``max_pushes``: the closed-loop rows.
     """
 
     methods: tuple[str, ...] = DEFAULT_METHODS
@@ -65,6 +67,8 @@ class ProtocolConfig:
     reality: RealityGap = field(default_factory=RealityGap)
     rank: str = "eq3+fail"
     rank_worlds: int = 4
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    max_pushes: int = 3
 
     def validate(self) -> None:
         from dexnoma.baselines.methods import METHODS, get_method
@@ -82,6 +86,7 @@ class ProtocolConfig:
             ("--n", self.n, 1),
             ("--steps", self.steps, 1),
             ("--rank-worlds", self.rank_worlds, 1),
+            ("--max-pushes", self.max_pushes, 1),
         ):
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ConfigError(f"{name} must be an integer >= {low}, got {value!r}")
@@ -90,6 +95,7 @@ class ProtocolConfig:
         if self.noise.xy < 0 or self.noise.yaw_deg < 0 or self.noise.xy > 0.05:
             raise ConfigError("placement noise must be >= 0 (and at most 5 cm in x, y)")
         self.reality.validate()
+        self.loop.validate()
         rank_config(self.rank)
 
     def resume_key(self) -> dict:
@@ -129,6 +135,17 @@ def hash_seed(*parts) -> int:
 def cell_seed(seed: int, object_id: str, direction_index: int) -> int:
     """The seed of one (object, direction): the same for every method (paired samples)."""
     return hash_seed(seed, object_id, direction_index)
+
+
+def tracker_seed(seed: int, object_id: str, direction_index: int, trial: int) -> int:
+    """The tracker stream of one trial: the same for every closed-loop method (paired)."""
+    return hash_seed("tracker", seed, object_id, direction_index, trial)
+
+
+def rank_tracker_seed(seed: int, object_id: str, direction_index: int) -> int:
+    """The tracker stream of the closed-loop ranking's roll-outs of one (object,
+    direction), independent of the trials' streams."""
+    return hash_seed("rank-tracker", seed, object_id, direction_index)
 
 
 def perception_seed(seed: int, object_id: str) -> int:

@@ -164,6 +164,8 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
             old.setdefault("trial_rules", 1)  # before deterministic planning and safety stops
             if old.get("grasp_model") is None:  # no grasp-model cells yet: they may be added
                 old["grasp_model"] = new.get("grasp_model")
+            for key in ("loop", "max_pushes"):  # before the closed-loop rows: none to differ
+                old.setdefault(key, new[key])
         if old is not None and old["trial_rules"] != new["trial_rules"]:
             raise ConfigError(
                 f"{out} holds trials made under the rules of an earlier dexnoma (trial_rules "

@@ -3,8 +3,9 @@
     result = run_episode(job, candidates_fn, world, planned, actual, u_world, tracker)
     result.success, result.reason, len(result.pushes)
 
-The first push is planned for the object where it is believed to be (``job``'s planner
-placement) along ``u_world``; its goal is the tracked start plus the push distance. After
+Before the first push the arm waits at home while the tracker looks; the first push is
+planned (or a shared plan re-targeted) for the tracked placement along ``u_world``; its
+goal is the tracked start plus the push distance. After
 each push the arm has retracted and the object is at rest: the episode observes it
 through the tracker only (``settle_frames`` frames averaged), and
 
@@ -49,6 +50,10 @@ class EpisodeConfig:
     accept_distance: float = 0.025
     min_push: float = 0.04
     settle_frames: int = 8
+    look_time: float = 0.3  # s the arm waits at home while the tracker looks, first
+    retarget_xy: float = 0.002  # m: a shared first plan is re-planned beyond this offset
+    retarget_yaw_deg: float = 1.0
+    retarget_tries: int = 8  # candidates re-planned, best ranked first
 
     def validate(self) -> None:
         if isinstance(self.max_pushes, bool) or not isinstance(self.max_pushes, int):
@@ -130,11 +135,13 @@ def run_episode(
     """Push the object standing at ``actual`` in ``world`` (the executing scene) along
     ``u_world`` by the job's push distance, with recovery pushes.
 
-    The job must run closed loop (``PushJobConfig.closed_loop``); ``planned`` is where
-    the first push believes the object is. ``first``: the first push's plans
-    and choice, made already (the evaluation shares them between methods); else
-    ``candidates`` (or ``candidates_fn(placement, u_obj, 0)``) are planned and ranked.
-    The job's config is restored afterwards.
+    The job must run closed loop (``PushJobConfig.closed_loop``). The arm first waits
+    at home for ``look_time`` while the tracker looks. ``first``: the first push's plans
+    and choice, made already for the object at ``planned`` (the evaluation shares them
+    between methods, ``candidates`` being their poses): they are re-targeted to the
+    tracked placement (``_retarget``); else ``candidates`` (or ``candidates_fn(placement,
+    u_obj, 0)``) are planned and ranked for the tracked placement. The job's config is
+    restored afterwards.
     """
     cfg = EpisodeConfig() if config is None else config
     cfg.validate()
@@ -146,40 +153,36 @@ def run_episode(
     ex = base.execute
     data = mujoco.MjData(world.model)
     o = world.object_qpos
+    q_home = np.asarray(base.arm.home, dtype=np.float64)
+    hand = np.zeros(len(world.finger_qpos))
+    if first is not None and first.chosen is not None:
+        hand = first.plans[first.chosen].q_hand
+    reset_arm_scene(world, data, q_home, hand, actual.qpos())
+    true_start = data.qpos[o : o + 7].copy()
+    c0 = data.xipos[world.object_body].copy()
+    truth_target = c0 + ex.push_distance * u
     result = EpisodeResult()
     goal = seen_start = None
-    c0 = true_start = truth_target = None
     try:
+        _look(world, data, tracker, cfg.look_time)  # the arm waits at home: look first
         for k in range(cfg.max_pushes):
+            seen = _at_rest(tracker, float(data.time), cfg.settle_frames)
+            placement = ObjectPlacement.from_qpos(seen)
             if k == 0:
-                placement, u_k, distance = planned, u, ex.push_distance
-                q_arm = np.asarray(base.arm.home, dtype=np.float64)
+                u_k, distance = u, ex.push_distance
             else:
-                seen = _at_rest(tracker, float(data.time), cfg.settle_frames)
-                placement = ObjectPlacement.from_qpos(seen)
                 to_goal = goal - job.scene.object_center_at(seen)[:2]
                 distance = max(float(np.linalg.norm(to_goal)), cfg.min_push)
                 u_k = np.array([*(to_goal / max(np.linalg.norm(to_goal), 1e-9)), 0.0])
-                q_arm = data.qpos[world.arm_qpos].copy()
+            q_arm = data.qpos[world.arm_qpos].copy()
             job.set_config(replace(base.with_push_distance(distance), seed=base.seed + 7919 * k))
             if k == 0 and first is not None:
-                job.planner.set_placement(placement)  # what the shared plans were made for
-                outcome = first
+                outcome = _retarget(job, first, candidates, planned, placement, u, q_arm, cfg)
             else:
                 cands = candidates if k == 0 else None
                 if cands is None:
                     cands = candidates_fn(placement, placement.direction_to_object(u_k), k)
                 outcome = job.decide(cands, u_k, placement, q_start=q_arm)
-            if k == 0:  # the arm at home, the fingers at the first plan's joints
-                hand = (
-                    outcome.plans[outcome.chosen].q_hand
-                    if outcome.chosen is not None
-                    else np.zeros(len(world.finger_qpos))
-                )
-                reset_arm_scene(world, data, q_arm, hand, actual.qpos())
-                true_start = data.qpos[o : o + 7].copy()
-                c0 = data.xipos[world.object_body].copy()
-                truth_target = c0 + ex.push_distance * u
             outcome = job.execute_chosen(
                 outcome, placement, data=data, recorder=recorder, scene=world,
                 tracker=tracker, target_xy=goal,
@@ -212,8 +215,6 @@ def run_episode(
     finally:
         job.set_config(base)
     final = data.qpos[o : o + 7].copy()
-    if true_start is None:
-        raise ConfigError("the episode ran no push")
     reason, dist, rot, tilt, _ = judge_pose(world, final, c0, true_start[3:], truth_target, ex)
     collisions = sorted({c for r in result.pushes for c in r.collisions})
     if not result.pushes:
@@ -230,3 +231,48 @@ def run_episode(
     result.sim_time = float(data.time)
     result.seconds = time.perf_counter() - t0
     return result
+
+
+def _look(world: Scene, data: mujoco.MjData, tracker: PoseTracker, seconds: float) -> None:
+    """Hold the arm and hand where they are for ``seconds`` while the tracker looks."""
+    from dexnoma.planning.execute import roll
+    from dexnoma.sim.rollouts import ACTUATORS, get_state, state_slices
+
+    model = world.model
+    n = max(1, int(round(seconds / model.opt.timestep)))
+    control = np.repeat(get_state(model, data, ACTUATORS)[None], n, axis=0)
+    t0 = float(data.time)
+    o = world.object_qpos
+    tracker.capture_until(np.array([t0]), data.qpos[None, o : o + 7])
+    state, _, _ = roll(model, data, control)
+    qp, _ = state_slices(model)
+    oq = np.arange(qp.start, qp.stop)[o : o + 7]
+    tracker.capture_until(t0 + (np.arange(n) + 1) * model.opt.timestep, state[:, oq])
+
+
+def _retarget(job, first: PushOutcome, candidates, planned, seen, u, q_arm, cfg: EpisodeConfig):
+    """The shared first choice, re-planned for where the tracker sees the object.
+
+    Within ``retarget_xy`` / ``retarget_yaw_deg`` of ``planned`` the shared plans stand.
+    Beyond, the chosen candidate is planned again at ``seen`` (its pose in the object
+    frame moves with the object), then, if that fails, the other feasible ones in their
+    ranked order (at most ``retarget_tries``); if none plans, the shared plan stands."""
+    job.planner.set_placement(planned)
+    near = (
+        math.hypot(seen.x - planned.x, seen.y - planned.y) <= cfg.retarget_xy
+        and abs(math.degrees((seen.yaw - planned.yaw + math.pi) % (2 * math.pi) - math.pi))
+        <= cfg.retarget_yaw_deg
+    )
+    if first.chosen is None or near or candidates is None:
+        return first
+    feasible = [i for i, p in enumerate(first.plans) if p.feasible and i != first.chosen]
+    ranked = sorted(feasible, key=lambda i: (not np.isfinite(first.scores[i]), first.scores[i]))
+    job.planner.set_placement(seen)
+    for i in [first.chosen, *ranked][: cfg.retarget_tries]:
+        plan = job.planner.plan(candidates[i], u, q_start=q_arm, seed=job.config.seed)
+        if plan.feasible:
+            plans = list(first.plans)
+            plans[i] = plan
+            return replace(first, plans=plans, chosen=i)
+    job.planner.set_placement(planned)
+    return first
