@@ -85,6 +85,36 @@ def test_push_under_the_reality_gap_plans_on_the_perceived_mesh(box_path, tmp_pa
     assert json.loads((nominal / "config.json").read_text())["reality"]["mode"] == "nominal"
 
 
+def test_push_is_closed_loop_by_default_and_says_what_the_tracker_saw(box_path, tmp_path, capsys):
+    out = tmp_path / "closed"
+    args = ["push", str(box_path), "--method", "fixed", "--direction", "1,0", "--json"]
+    assert main([*args, "--reality", "gap", "--seed", "1", "--out", str(out)]) == 0
+    s = _summary(capsys)
+    assert s["closed_loop"] is True and 1 <= s["num_pushes"] <= 3
+    assert s["end"] in ("reached", "max_pushes", "toppled", "rotated", "no_feasible_pose")
+    assert s["success"] == (s["reason"] == "ok")
+    assert s["pushes"][0]["stop"] in ("reached", "max_travel", "tilt", "lost", "stalled", "ik")
+    assert abs(s["tracked_distance_to_target"] - s["distance_to_target"]) < 0.02
+    _, meta = load_plan(out / "plan.json")
+    stream = meta["closed_loop"]["pose_stream"]
+    assert stream["rate_hz"] == 30.0 and stream["latency_s"] == 0.05
+    assert meta["closed_loop"]["parameters"]["control_hz"] == 10.0
+    config = json.loads((out / "config.json").read_text())
+    assert config["closed_loop"] is True and config["episode"]["max_pushes"] == 3
+    assert config["loop"]["tracker"]["rate_hz"] == 30.0
+
+
+def test_open_loop_push_is_the_papers_single_push(box_path, tmp_path, capsys):
+    out = tmp_path / "open"
+    args = ["push", str(box_path), "--method", "fixed", "--direction", "1,0", "--json"]
+    assert main([*args, "--open-loop", "--out", str(out)]) == 0
+    s = _summary(capsys)
+    assert "closed_loop" not in s and s["success"] is True
+    _, meta = load_plan(out / "plan.json")
+    assert "closed_loop" not in meta and meta["execution"]["loop"] is None
+    assert json.loads((out / "config.json").read_text())["closed_loop"] is False
+
+
 @pytest.mark.parametrize(
     "extra, message",
     [
@@ -92,6 +122,7 @@ def test_push_under_the_reality_gap_plans_on_the_perceived_mesh(box_path, tmp_pa
         (["--direction", "1,0,1"], "table plane"),
         (["--position", "0.5,0"], "workspace"),
         (["--method", "magic"], "unknown method"),
+        (["--max-pushes", "0"], "--max-pushes"),
         (["--goal", "0,0", "--obstacle", "0,0"], "inside an obstacle"),
     ],
 )

@@ -45,8 +45,8 @@ def write_json(path: Path, doc: dict) -> Path:
     return path
 
 
-def push_video(job, placement, u: np.ndarray, *, enabled: bool = True, discs=()):
-    """An ``ExecutionVideo`` for ``job``'s scene, or ``None`` (disabled, or no OpenGL:
+def push_video(job, placement, u: np.ndarray, *, enabled: bool = True, discs=(), scene=None):
+    """An ``ExecutionVideo`` of ``scene`` (default ``job``'s), or ``None`` (disabled, or no OpenGL:
     a warning goes to stderr). A single push shows its target region (a green disc of the
     success radius) and looks at the middle of the travel. ``discs``: table markers; with
     them the whole workspace is in view (multi-step)."""
@@ -55,15 +55,16 @@ def push_video(job, placement, u: np.ndarray, *, enabled: bool = True, discs=())
     from dexnoma.sim.render import TARGET_RGBA
     from dexnoma.viz.arm_render import ExecutionVideo
 
+    scene = job.scene if scene is None else scene
     try:
         if discs:
-            return ExecutionVideo(job.scene, np.zeros(3), u, distance=1.8, discs=discs)
+            return ExecutionVideo(scene, np.zeros(3), u, distance=1.8, discs=discs)
         start = np.array([placement.x, placement.y, 0.0])
         ex = job.config.execute
         target = start + ex.push_distance * np.asarray(u, dtype=np.float64)
         marker = [(target, ex.success_distance, TARGET_RGBA)]
         # look at the middle of the travel, so that start and target are both in view
-        return ExecutionVideo(job.scene, 0.5 * (start + target), u, discs=marker)
+        return ExecutionVideo(scene, 0.5 * (start + target), u, discs=marker)
     except ConfigError as exc:
         sys.stderr.write(f"dexnoma: warning: no video ({exc})\n")
         return None
@@ -85,8 +86,10 @@ def write_push_result(
     *,
     video=None,
     suffix: str = "",
+    loop=None,
 ) -> None:
-    """Write the candidates, the plan, the picture (and the video) of one push into ``out``."""
+    """Write the candidates, the plan, the picture (and the video) of one push into ``out``;
+    ``loop``: the ``LoopConfig`` of a closed-loop push (``plan.json`` documents it)."""
     from dexnoma.planning.trajectory import save_plan
     from dexnoma.posefile import PoseFile, object_reference, save_poses
 
@@ -130,6 +133,10 @@ def write_push_result(
         "hand_joints": list(source.joint_names),
         "execution": outcome.execution.to_dict() if outcome.execution else None,
     }
+    if loop is not None:
+        from dexnoma.control.feedback import loop_requirements
+
+        meta["closed_loop"] = loop_requirements(loop, job.config.timing, meta["execution"])
     save_plan(out / f"plan{suffix}.json", outcome.trajectory, meta)
     _picture(out / f"chosen{suffix}.png", job, plan, placement, u)
     if video is not None and not suffix:

@@ -16,7 +16,7 @@
 - ``noranking``: the same samples, a random feasible one (the "w/o ranking" ablation);
 - ``dexnoma-closed``, ``noranking-closed``: the same samples and choice rule, but ranked
   (``dexnoma-closed``) and executed closed loop: the feedback push with the tracker and
-  recovery pushes (``planning/closed_loop.py``, ``planning/episode.py``);
+  recovery pushes (``control/feedback.py``, ``control/episode.py``);
 - ``fixed``: the flat "spatula" pose behind the object (one candidate);
 - ``nn``: the successful poses of the training unit with the closest BPS, a random
   feasible one (``baselines/nearest.py``; needs a dataset: ``nearest.attach_dataset``);
@@ -124,7 +124,7 @@ class Method:
     description: str
     score: str | None = None
     worlds: bool = False
-    closed: bool = False  # the feedback push and recovery (planning/episode.py)
+    closed: bool = False  # the feedback push and recovery (control/episode.py)
 
 
 def raw_model_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:

@@ -4,6 +4,13 @@ Sample (or construct) candidate hand poses, plan them with the Franka, rank them
 Eq. 3, execute the best in MuJoCo and write the plan. With ``--goal X,Y`` (and
 ``--obstacle X,Y`` …) it plans an RRT* path on the table and pushes leg by leg.
 
+A single push runs closed loop by default (``control/episode.py``): the arm looks at the
+object through a simulated pose tracker (``control/tracker.py``) before it plans, the ranking
+and the execution run the feedback push (``control/feedback.py``), and a push that
+ends short of the goal is followed by a new one from where the tracker sees the object,
+up to ``--max-pushes``; recovery pushes write ``candidates_NN.npz``, ``plan_NN.json`` and
+``chosen_NN.png``. ``--open-loop`` runs the paper's single push, replayed blind.
+
 Outputs in DIR: ``config.json``, ``summary.json``, ``candidates.npz`` (a pose file with
 per-candidate labels ``feasible``, ``reason``, ``score``), ``plan.json`` (the executed
 joint trajectory, ``docs/deploy.md``; ``plan_NN.json`` per push when multi-step),
@@ -64,6 +71,18 @@ def register(subparsers: Any) -> None:
         choices=("nominal", "gap"),
         help="gap: plan on a perceived mesh, execute on the true one in perturbed physics",
     )
+    p.add_argument(
+        "--open-loop",
+        action="store_true",
+        help="the paper's single push, replayed blind (default: closed loop: the feedback "
+        "push steered by a tracker, and recovery pushes)",
+    )
+    p.add_argument(
+        "--max-pushes",
+        type=int,
+        default=3,
+        help="closed loop: pushes per episode, the first included (default 3)",
+    )
     p.add_argument("--workers", type=int, default=None, help="rollout threads (default: all)")
     p.add_argument("--goal", default=None, help="multi-step: goal position X,Y (m)")
     p.add_argument(
@@ -113,6 +132,9 @@ def run(args) -> int:
     u = np.asarray(push_direction(args.direction))
     x, y = _xy(args.position, "--position")
     placement = ObjectPlacement(x, y, float(np.radians(args.yaw)))
+    if args.max_pushes < 1:
+        raise ConfigError(f"--max-pushes must be at least 1, got {args.max_pushes}")
+    closed = not args.open_loop and args.goal is None
     config = PushJobConfig(rank_mode=method.rank_mode, workers=args.workers, seed=args.seed)
     bx, by = config.arm.workspace
     if abs(x) > bx or abs(y) > by:
@@ -156,6 +178,7 @@ def run(args) -> int:
         "direction": u.tolist(),
         "T_obj_input": np.asarray(T_obj_input).tolist(),
         "job": config.to_dict(),
+        "closed_loop": closed,
         "reality": gap.to_dict(),
     }
     if args.goal is not None:
@@ -171,11 +194,13 @@ def run(args) -> int:
     if gap.enabled:
         actual, world = _gap_world(gap, mesh, parts, config, placement, args.seed)
         doc["reality_draw"] = {"placement": actual.to_dict(), "physics": world.draw.to_dict()}
+    if not args.open_loop:
+        return _closed(args, job, method, ctx, source, placement, actual, world, u, doc, t_all)
     write_json(out / "config.json", doc)
     t0 = time.perf_counter()
     candidates = method.candidates(ctx, placement.direction_to_object(u), args.n, args.seed)
     t_sample = time.perf_counter() - t0
-    video = push_video(world, placement, u, enabled=args.video)
+    video = push_video(job, placement, u, enabled=args.video, scene=world.scene)
     outcome = job.run(
         candidates, u, placement, actual=actual, recorder=video, execute_scene=world.scene
     )
@@ -187,6 +212,75 @@ def run(args) -> int:
     )
     # nominal executes in the world that ranked the plan: a prediction, not a test
     summary["execution_world"] = "gap" if gap.enabled else "planning"
+    write_json(out / "summary.json", summary)
+    _report(args, summary)
+    return 0
+
+
+def _closed(args, job, method, ctx, source, placement, actual, world, u, doc, t_all) -> int:
+    """The closed-loop episode (module docstring): look, plan, rank, push with feedback,
+    recover; the summary adds the pushes, the time and the tracked against the true end."""
+    from dexnoma.control.episode import EpisodeConfig, run_episode
+    from dexnoma.control.feedback import LoopConfig
+    from dexnoma.control.tracker import PoseTracker
+    from dexnoma.eval.config import hash_seed
+    from dexnoma.push_result import push_video, write_json, write_push_result
+
+    out = Path(args.out)
+    loop, episode_config = LoopConfig(), EpisodeConfig(max_pushes=args.max_pushes)
+    tracker_seed = hash_seed("push-tracker", args.seed)
+    doc.update(loop=loop.to_dict(), episode=episode_config.to_dict(), tracker_seed=tracker_seed)
+    write_json(out / "config.json", doc)
+    samples: dict[int, tuple] = {}
+    sample_seconds = 0.0
+
+    def candidates_fn(pl, u_obj, k):
+        nonlocal sample_seconds
+        t0 = time.perf_counter()
+        poses = method.candidates(ctx, u_obj, args.n, args.seed + k)
+        sample_seconds += time.perf_counter() - t0
+        samples[k] = (pl, poses)
+        return poses
+
+    video = push_video(job, placement, u, enabled=args.video, scene=world.scene)
+    tracker = PoseTracker(loop.tracker, tracker_seed)
+    result = run_episode(job, loop, candidates_fn, world.scene, placement, actual, u, tracker,
+                         episode_config, recorder=video)  # fmt: skip
+    for k, outcome in enumerate(result.outcomes):
+        pl, cands = samples[k]
+        if k == 0:
+            outcome.timings["sample"] = sample_seconds
+        u_k = outcome.plans[0].u_world
+        write_push_result(out, job, outcome, cands, pl, u_k, source,
+                          suffix="" if k == 0 else f"_{k:02d}", loop=loop)  # fmt: skip
+    if video is not None:
+        video.save(out / "execution.mp4")
+    summary = {k: v for k, v in result.outcomes[0].summary().items() if k != "seconds"}
+    episode = result.summary()
+    summary.update(
+        success=episode["success"],
+        reason=episode["reason"],
+        distance_to_target=episode["distance_to_target"],
+        rotation_deg=episode["rotation_deg"],
+        collision=bool(episode["collisions"]),
+        closed_loop=True,
+        num_pushes=episode["num_pushes"],
+        end=episode["end"],
+        tracked_distance_to_target=episode["tracked_distance_to_target"],
+        sim_time=episode["sim_time"],
+        pushes=episode["pushes"],
+        seconds={
+            "sample": round(sample_seconds, 3),
+            **{
+                stage: round(sum(o.timings.get(stage, 0.0) for o in result.outcomes), 3)
+                for stage in ("plan", "rank", "execute")
+            },
+        },
+        out=str(out),
+        method=method.name,
+        seconds_total=round(time.perf_counter() - t_all, 3),
+        execution_world="gap" if world.scene is not job.scene else "planning",
+    )
     write_json(out / "summary.json", summary)
     _report(args, summary)
     return 0
@@ -279,6 +373,15 @@ def _report(args, summary: dict) -> None:
         )  # fmt: skip
         + f"{'success' if s['success'] else 'failure'} ({s['reason']}), "
         f"distance to target {s['distance_to_target']} m, rotation {s['rotation_deg']} deg",
+        *(
+            [
+                f"closed loop: {s['num_pushes']} push(es), ended {s['end']}; the tracker saw "
+                f"{s['tracked_distance_to_target']} m to the target (true "
+                f"{s['distance_to_target']} m), {s['sim_time']} s simulated"
+            ]
+            if s.get("closed_loop")
+            else []
+        ),
         "timings (s): " + ", ".join(f"{k} {v}" for k, v in s["seconds"].items()),
         f"wrote {s['out']}",
     ]

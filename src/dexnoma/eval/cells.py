@@ -177,10 +177,9 @@ class ObjectRun:
         """The ranking roll-outs of every feasible plan: one list per world (closed loop:
         the feedback push with the ranking's own tracker stream)."""
         if method.closed:
-            stream = rank_tracker_seed(self.config.seed, self.entry.object_id, d)
             return self._cached(
                 ("rollout-closed", method.candidates, d),
-                lambda: [self.job.rollouts(plans, self.nominal, tracker_seed=stream)],
+                lambda: [self.job.rollouts(plans, self.nominal, executor=self._ranking(d))],
             )
         if not method.worlds:
             return self._cached(
@@ -258,9 +257,8 @@ class ObjectRun:
             record.update(provenance(name, cfg, self.ctx))
             score = rank_config(method.score or cfg.rank, self.base.rank)
             self.job.set_config(
-                replace(self.base, rank_mode=method.rank_mode, seed=seed, rank=score,
-                        closed_loop=method.closed, loop=cfg.loop)
-            )  # fmt: skip
+                replace(self.base, rank_mode=method.rank_mode, seed=seed, rank=score)
+            )
             plans, timings["plan"] = self._plans(method, d, candidates, u)
             record["plans_digest"] = plans_digest(plans)
             record["num_time_capped"] = sum(p.time_capped for p in plans)
@@ -325,18 +323,29 @@ class ObjectRun:
             kind = "rollout-closed" if method.closed else "rollout"
             shared = self._cache.get((kind, method.candidates, d))
             if shared is None:
-                stream = rank_tracker_seed(self.config.seed, self.entry.object_id, d)
-                one = self.job.rollouts([plans[chosen]], self.nominal, tracker_seed=stream)
+                executor = self._ranking(d) if method.closed else None
+                one = self.job.rollouts([plans[chosen]], self.nominal, executor=executor)
                 return predicted(one)
             rolls = shared[0]
         return predicted([w[chosen] for w in rolls])
 
+    def _ranking(self, d: int):
+        """The closed-loop ranking's executor: the feedback push, every roll-out of the
+        direction with the same tracker draw (its own stream, not a trial's)."""
+        from dexnoma.control.feedback import controller_for, feedback_executor
+        from dexnoma.control.tracker import PoseTracker
+
+        stream = rank_tracker_seed(self.config.seed, self.entry.object_id, d)
+        tracker = self.config.loop.tracker
+        controller = controller_for(self.job, self.config.loop)
+        return feedback_executor(controller, lambda: PoseTracker(tracker, stream), self.nominal)
+
     def _episodes(self, method, d, u, outcome, candidates, placements, scenes, seed) -> list:
-        """One closed-loop episode per trial (``planning/episode.py``): the cell's chosen
+        """One closed-loop episode per trial (``control/episode.py``): the cell's chosen
         plan first, then recovery pushes sampled by ``method`` at the tracked pose; the
         tracker streams are the trial's, the same for every closed-loop method."""
-        from dexnoma.planning.episode import EpisodeConfig, run_episode
-        from dexnoma.sim.tracker import PoseTracker
+        from dexnoma.control.episode import EpisodeConfig, run_episode
+        from dexnoma.control.tracker import PoseTracker
 
         cfg, oid = self.config, self.entry.object_id
         episodes = []

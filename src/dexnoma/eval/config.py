@@ -18,9 +18,9 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from dexnoma.control.feedback import LoopConfig
 from dexnoma.errors import ConfigError
 from dexnoma.eval.defaults import DEFAULT_METHODS
-from dexnoma.planning.closed_loop import LoopConfig
 from dexnoma.sim.reality import PhysicsDraw, RealityGap, draw_physics
 
 

@@ -86,7 +86,7 @@ class ExecutionResult:
     sim_time: float = 0.0
     wall_time: float = 0.0
     stopped_early: bool = False  # a ranking roll-out ended once its verdict was settled
-    loop: dict | None = None  # closed loop: how the push ended (``planning/closed_loop.py``)
+    loop: dict | None = None  # closed loop: how the push ended (``control/feedback.py``)
 
     def to_dict(self) -> dict:
         d = asdict(self)

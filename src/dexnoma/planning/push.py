@@ -14,15 +14,15 @@
 3. Execute the chosen plan on ``actual`` (the object's true placement; default the
    nominal one the plans were made for) and judge it by the paper's criteria.
 
-With ``closed_loop`` the ranking's roll-outs and the execution run the feedback push
-(``planning/closed_loop.py``) with ``loop``'s controller and tracker; each ranking sees
-one tracker draw (``tracker_seed``), the same for every candidate. The default is the
-paper's open-loop replay.
+How a plan is run is an ``Executor`` (``open_loop``, the paper's replay, by default);
+``dexnoma.control`` passes the feedback push to ``rollouts``, ``decide`` and
+``execute_chosen`` instead.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 
@@ -30,7 +30,6 @@ import mujoco
 import numpy as np
 
 from dexnoma.errors import ConfigError
-from dexnoma.planning.closed_loop import LoopConfig, PushController, execute_closed
 from dexnoma.planning.execute import ExecuteConfig, ExecutionResult, execute
 from dexnoma.planning.plan import CandidatePlan, CandidatePlanner, PlanConfig
 from dexnoma.planning.robot import ArmConfig
@@ -39,9 +38,17 @@ from dexnoma.planning.world import ObjectPlacement, table_direction
 from dexnoma.ranking.score import RankConfig, mean_terms, select
 from dexnoma.sim.parallel import default_workers
 from dexnoma.sim.scene import Scene, SceneConfig
-from dexnoma.sim.tracker import PoseTracker
 
 RANK_MODES = ("eq3", "random", "first")
+
+# how a plan runs: (scene, plan, its timed trajectory, the object's placement, the
+# execute config, an MjData to continue or None, a recorder or None) -> ExecutionResult
+Executor = Callable[..., ExecutionResult]
+
+
+def open_loop(scene, plan, traj, placement, config, data=None, recorder=None):
+    """The paper's execution: ``traj`` replayed blind (``planning/execute.py``)."""
+    return execute(scene, traj, placement, plan.u_world, config, recorder=recorder, data=data)
 
 
 @dataclass(frozen=True)
@@ -58,15 +65,12 @@ class PushJobConfig:
     workers: int | None = None
     seed: int = 0
     rollout_stop_early: bool = True  # a ranking roll-out ends once its verdict is settled
-    closed_loop: bool = False  # rank and execute the feedback push (planning/closed_loop.py)
-    loop: LoopConfig = field(default_factory=LoopConfig)
 
     def validate(self) -> None:
         if self.rank_mode not in RANK_MODES:
             raise ConfigError(f"unknown ranking {self.rank_mode!r}; valid: {', '.join(RANK_MODES)}")
         self.rank.validate()
         self.arm.validate()
-        self.loop.validate()
 
     def with_push_distance(self, distance: float) -> PushJobConfig:
         """The same job for a push of ``distance`` m (multi-step segments)."""
@@ -167,11 +171,6 @@ class PushJob:
         seed = self.config.seed
         return [self.planner.plan(p, u_world, q_start=q_start, seed=seed) for p in candidates]
 
-    def controller(self) -> PushController:
-        """The feedback push's controller, its object model this job's (planning) scene."""
-        c = self.config
-        return PushController(self.scene, c.loop, c.arm, c.plan.ik, c.timing)
-
     def timed(self, plan: CandidatePlan) -> JointTrajectory:
         c = self.config.plan
         steps = {"descend": c.descend_step, "push": c.push_step}
@@ -182,7 +181,7 @@ class PushJob:
         plans: list[CandidatePlan],
         placement: ObjectPlacement,
         scene: Scene | None = None,
-        tracker_seed: int = 0,
+        executor: Executor | None = None,
     ) -> list[ExecutionResult | None]:
         """Simulate every feasible plan with the arm (threads); ``None`` for infeasible.
 
@@ -190,23 +189,17 @@ class PushJob:
         planner, and skipping it halves the simulated time), and with
         ``rollout_stop_early`` ends once its verdict is settled (``ExecuteConfig``).
         ``scene``: the world to simulate in (default this job's; a perturbed copy for
-        ranking under a gap). With ``closed_loop`` every roll-out runs the feedback push
-        with the tracker stream ``tracker_seed`` (the same draw for every candidate)."""
+        ranking under a gap); ``executor``: how a plan runs (default ``open_loop``)."""
         idx = [i for i, p in enumerate(plans) if p.feasible]
         workers = default_workers() if self.config.workers is None else self.config.workers
         scene = self.scene if scene is None else scene
         config = replace(self.config.execute, stop_early=self.config.rollout_stop_early)
-        controller = self.controller() if self.config.closed_loop else None
-        planned = self.planner.placement
+        run = open_loop if executor is None else executor
 
         def one(i: int) -> ExecutionResult:
             p = plans[i]
             traj = self.timed(p).starting_at("descend")  # the approach is checked already
-            if controller is None:
-                return execute(scene, traj, placement, p.u_world, config)
-            tracker = PoseTracker(self.config.loop.tracker, tracker_seed)
-            return execute_closed(scene, controller, p, traj, p.u_world, config, tracker,
-                                  planned, placement=placement)  # fmt: skip
+            return run(scene, p, traj, placement, config)
 
         out: list[ExecutionResult | None] = [None] * len(plans)
         if workers <= 1 or len(idx) <= 1:
@@ -250,8 +243,6 @@ class PushJob:
         data: mujoco.MjData | None = None,
         recorder=None,
         execute_scene: Scene | None = None,
-        tracker: PoseTracker | None = None,
-        target_xy: np.ndarray | None = None,
     ) -> PushOutcome:
         """Plan, rank and execute a push of ``placement``'s object along ``u_world``.
 
@@ -259,14 +250,11 @@ class PushJob:
         ``MjData`` of this job's scene to continue (multi-step); the execution then starts
         from its state instead of a reset. ``execute_scene``: the world that executes
         (the true mesh, perturbed physics: ``dexnoma.sim.reality``); default this job's.
-        With ``closed_loop``: ``tracker`` is the execution's pose stream (default one of
-        stream ``seed + 1``), ``target_xy`` the goal of its centre (default the tracked
-        start + the push distance), and the ranking's roll-outs see stream ``seed``.
         """
         outcome = self.decide(candidates, u_world, placement or ObjectPlacement(), q_start)
         return self.execute_chosen(
             outcome, actual or placement or ObjectPlacement(), data=data, recorder=recorder,
-            scene=execute_scene, tracker=tracker, target_xy=target_xy,
+            scene=execute_scene,
         )  # fmt: skip
 
     def decide(
@@ -275,9 +263,10 @@ class PushJob:
         u_world,
         placement: ObjectPlacement,
         q_start: np.ndarray | None = None,
+        executor: Executor | None = None,
     ) -> PushOutcome:
-        """Plan ``candidates (N, 9 + J)`` for ``placement`` and rank them: the outcome
-        without its execution (``execute_chosen`` runs it)."""
+        """Plan ``candidates (N, 9 + J)`` for ``placement`` and rank them (roll-outs run by
+        ``executor``): the outcome without its execution (``execute_chosen`` runs it)."""
         cfg = self.config
         u = table_direction(u_world)
         candidates = np.asarray(candidates, dtype=np.float64)
@@ -291,7 +280,7 @@ class PushJob:
         scores = np.full(len(plans), np.nan)
         t0 = time.perf_counter()
         if cfg.rank_mode == "eq3":
-            rolls = self.rollouts(plans, placement, tracker_seed=cfg.seed)
+            rolls = self.rollouts(plans, placement, executor=executor)
             terms, scores = self.score(plans, [rolls], u)
         chosen = self.choose(plans, scores)
         timings["rank"] = time.perf_counter() - t0
@@ -304,28 +293,17 @@ class PushJob:
         data: mujoco.MjData | None = None,
         recorder=None,
         scene: Scene | None = None,
-        tracker: PoseTracker | None = None,
-        target_xy: np.ndarray | None = None,
+        executor: Executor | None = None,
     ) -> PushOutcome:
-        """``outcome`` with its chosen plan executed (``run``'s arguments); unchanged when
-        nothing was feasible."""
-        cfg = self.config
+        """``outcome`` with its chosen plan executed by ``executor`` (default
+        ``open_loop``; ``run``'s other arguments); unchanged when nothing was feasible."""
         if outcome.chosen is None:
             return outcome
         t0 = time.perf_counter()
         plan = outcome.plans[outcome.chosen]
         traj = self.timed(plan)
+        run = open_loop if executor is None else executor
         scene = self.scene if scene is None else scene
-        if cfg.closed_loop:
-            tracker = tracker or PoseTracker(cfg.loop.tracker, cfg.seed + 1)
-            result = execute_closed(
-                scene, self.controller(), plan, traj, plan.u_world, cfg.execute, tracker,
-                self.planner.placement, placement=actual, data=data, target_xy=target_xy,
-                recorder=recorder,
-            )  # fmt: skip
-        else:
-            result = execute(
-                scene, traj, actual, plan.u_world, cfg.execute, recorder=recorder, data=data
-            )
+        result = run(scene, plan, traj, actual, self.config.execute, data, recorder)
         timings = dict(outcome.timings, execute=time.perf_counter() - t0)
         return replace(outcome, trajectory=traj, execution=result, timings=timings)

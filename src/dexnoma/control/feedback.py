@@ -1,12 +1,13 @@
 """The push with feedback: the wrist follows the tracked object towards the target.
 
-    controller = PushController(planning_scene, LoopConfig(), arm=ArmConfig())
+    controller = controller_for(job, LoopConfig())     # the job's planning world as its model
     result = execute_closed(world, controller, plan, traj, u_world, ExecuteConfig(),
                             PoseTracker(TrackerConfig(), seed), plan_placement)
+    job.rollouts(plans, placement, executor=feedback_executor(controller, tracker_fn, placement))
 
 The plan's settle, approach and descent are replayed as planned (open loop). From the
 push's start the controller runs at ``control_hz``. At each tick it reads the newest
-tracker frame (``sim/tracker.py``, the only way it sees the object) and the arm's measured
+tracker frame (``control/tracker.py``, the only way it sees the object) and the arm's measured
 joints, and moves a commanded palm pose:
 
 - **heading**: the push direction turns towards the line from the tracked centre to the
@@ -35,11 +36,13 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import mujoco
 import numpy as np
 
+from dexnoma.control.tracker import PoseTracker, TrackerConfig, mean_pose
 from dexnoma.errors import ConfigError
 from dexnoma.planning.execute import (
     ExecuteConfig,
@@ -57,7 +60,6 @@ from dexnoma.planning.trajectory import JointTrajectory, TimingConfig, free_segm
 from dexnoma.planning.world import ObjectPlacement, table_direction
 from dexnoma.sim.rollouts import ACTUATORS, get_state, state_slices
 from dexnoma.sim.scene import Scene
-from dexnoma.sim.tracker import PoseTracker, TrackerConfig, mean_pose
 from dexnoma.sim.trial import tilt_deg
 
 STOPS = ("reached", "max_travel", "tilt", "lost", "stalled", "ik")
@@ -401,3 +403,56 @@ def _retract(ik: ArmIK, T_end, steer: float, theta_u: float, q_end, c: LoopConfi
     up = palm_line(back[-1], np.array([0.0, 0.0, c.retract_up]), 0.01)
     path, ok = ik.solve_path(np.concatenate([back, up]), q_end)
     return path if ok else np.zeros((0, 7))
+
+
+def loop_requirements(loop: LoopConfig, timing: TimingConfig, execution: dict | None) -> dict:
+    """What ``plan.json`` tells a robot stack that runs the same loop: the pose stream it
+    needs, the controller's parameters, and which samples the controller replaces."""
+    t = loop.tracker
+    return {
+        "controller": "dexnoma.planning.closed_loop (module docstring)",
+        "replaces_phases": ["push", "hold", "retract"],
+        "pose_stream": {
+            "what": "the object's pose [x, y, z, qw, qx, qy, qz] (its object frame: "
+            "origin at the bounding-box centre in x, y, on the table at z = 0)",
+            "frame": "world (the table frame of this file; T_world_base places the robot)",
+            "rate_hz": t.rate_hz,
+            "latency_s": t.latency_s,
+            "noise_assumed": {
+                "position_m": t.position_noise,
+                "yaw_deg": t.yaw_noise_deg,
+                "tilt_deg": t.tilt_noise_deg,
+            },
+        },
+        "proprioception": "the arm's measured joint angles at every control tick",
+        "parameters": loop.to_dict(),
+        "push_speed": timing.push_speed,
+        "hold_time": timing.hold_time,
+        "target_xy": None if not execution else (execution.get("loop") or {}).get("target_xy"),
+    }
+
+
+def controller_for(job, loop: LoopConfig) -> PushController:
+    """The feedback push's controller for a ``PushJob``: its object model the job's
+    (planning) scene, its arm, IK and timing the job's."""
+    c = job.config
+    return PushController(job.scene, loop, c.arm, c.plan.ik, c.timing)
+
+
+def feedback_executor(
+    controller: PushController,
+    tracker_fn: Callable[[], PoseTracker],
+    plan_placement: ObjectPlacement,
+    target_xy: np.ndarray | None = None,
+):
+    """A ``planning.push.Executor`` that runs the feedback push: each run observes
+    through ``tracker_fn()`` (a fresh stream of one seed for ranking roll-outs, so every
+    candidate meets the same draw; the episode's own stream for an execution)."""
+
+    def run(scene, plan, traj, placement, config, data=None, recorder=None):
+        return execute_closed(
+            scene, controller, plan, traj, plan.u_world, config, tracker_fn(), plan_placement,
+            placement=placement, data=data, target_xy=target_xy, recorder=recorder,
+        )  # fmt: skip
+
+    return run

@@ -10,12 +10,14 @@ import numpy as np
 import pytest
 import trimesh
 
-from dexnoma.planning.episode import EpisodeConfig, run_episode
+from dexnoma.control.episode import EpisodeConfig, run_episode
+from dexnoma.control.feedback import LoopConfig
+from dexnoma.control.tracker import PoseTracker, TrackerConfig
 from dexnoma.planning.world import ObjectPlacement
 from dexnoma.sim.reality import PhysicsDraw, perturbed_scene
-from dexnoma.sim.tracker import PoseTracker, TrackerConfig
 
 U = np.array([1.0, 0.0, 0.0])
+LOOP = LoopConfig()
 
 
 def _job(box_dims):
@@ -23,7 +25,7 @@ def _job(box_dims):
 
     mesh = trimesh.creation.box(box_dims)
     mesh.apply_translation((0.0, 0.0, box_dims[2] / 2))
-    return PushJob(mesh, [mesh], PushJobConfig(closed_loop=True, rank_mode="first")), mesh
+    return PushJob(mesh, [mesh], PushJobConfig(rank_mode="first")), mesh
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +55,7 @@ def test_recovery_turns_an_off_target_push_into_a_success(wide_box, allegro):
     blind = EpisodeConfig(retarget_xy=np.inf, retarget_yaw_deg=np.inf)  # keep that plan
 
     def episode(config):
-        return run_episode(job, fn, world, ObjectPlacement(), actual, U,
+        return run_episode(job, LOOP, fn, world, ObjectPlacement(), actual, U,
                            PoseTracker(TrackerConfig(), 3), config, first=first,
                            candidates=cands)  # fmt: skip
 
@@ -77,7 +79,7 @@ def test_recovery_turns_an_off_target_push_into_a_success(wide_box, allegro):
 def test_a_topple_ends_the_episode(tall_box, allegro):
     job, mesh = tall_box
     world = perturbed_scene(job.scene, PhysicsDraw(friction_object=2.0))
-    result = run_episode(job, _spatula_fn(allegro, mesh), world, ObjectPlacement(),
+    result = run_episode(job, LOOP, _spatula_fn(allegro, mesh), world, ObjectPlacement(),
                          ObjectPlacement(), U, PoseTracker(TrackerConfig(), 3))  # fmt: skip
     assert result.end == "toppled" and result.reason == "toppled"
     assert len(result.pushes) == 1 and result.tilt_deg > 45.0
@@ -90,6 +92,7 @@ def test_an_episode_is_a_function_of_its_seeds(wide_box, allegro):
     runs = [
         run_episode(
             job,
+            LOOP,
             _spatula_fn(allegro, mesh),
             world,
             ObjectPlacement(),
@@ -104,11 +107,10 @@ def test_an_episode_is_a_function_of_its_seeds(wide_box, allegro):
     assert a == b
 
 
-def test_an_episode_needs_a_closed_loop_job(push_job, allegro, box_mesh):
+def test_bad_episode_settings_are_config_errors():
     from dexnoma.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="closed-loop"):
-        run_episode(push_job, _spatula_fn(allegro, box_mesh), push_job.scene, ObjectPlacement(),
-                    ObjectPlacement(), U, PoseTracker(TrackerConfig(), 0))  # fmt: skip
     with pytest.raises(ConfigError, match="max-pushes"):
         EpisodeConfig(max_pushes=0).validate()
+    with pytest.raises(ConfigError, match="control rate"):
+        LoopConfig(control_hz=0.0).validate()

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from dexnoma.control.tracker import PoseTracker, TrackerConfig, mean_pose
 from dexnoma.errors import ConfigError
-from dexnoma.sim.tracker import PoseTracker, TrackerConfig, mean_pose
 from dexnoma.sim.trial import quat_angle_deg, tilt_deg
 
 UPRIGHT = np.array([0.1, -0.2, 0.0, 1.0, 0.0, 0.0, 0.0])

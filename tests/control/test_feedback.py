@@ -9,10 +9,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from dexnoma.planning.closed_loop import LoopConfig, PushController, execute_closed
+from dexnoma.control.feedback import LoopConfig, PushController, execute_closed
+from dexnoma.control.tracker import PoseTracker, TrackerConfig
 from dexnoma.planning.execute import ExecuteConfig, execute
 from dexnoma.planning.world import ObjectPlacement
-from dexnoma.sim.tracker import PoseTracker, TrackerConfig
 
 U = np.array([1.0, 0.0, 0.0])
 EXACT = TrackerConfig(position_noise=0.0, yaw_noise_deg=0.0, tilt_noise_deg=0.0)

@@ -1,6 +1,6 @@
 """A push episode with recovery: when a push ends short of the goal, look and push again.
 
-    result = run_episode(job, candidates_fn, world, planned, actual, u_world, tracker)
+    result = run_episode(job, LoopConfig(), candidates_fn, world, planned, actual, u, tracker)
     result.success, result.reason, len(result.pushes)
 
 Before the first push the arm waits at home while the tracker looks; the first push is
@@ -28,16 +28,18 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
+from functools import partial
 
 import mujoco
 import numpy as np
 
+from dexnoma.control.feedback import LoopConfig, controller_for, feedback_executor
+from dexnoma.control.tracker import PoseTracker, mean_pose
 from dexnoma.errors import ConfigError
 from dexnoma.planning.execute import ExecutionResult, judge_pose, reset_arm_scene
 from dexnoma.planning.push import PushJob, PushOutcome
 from dexnoma.planning.world import ObjectPlacement, table_direction
 from dexnoma.sim.scene import Scene
-from dexnoma.sim.tracker import PoseTracker, mean_pose
 from dexnoma.sim.trial import quat_angle_deg, tilt_deg
 
 
@@ -121,6 +123,7 @@ def _at_rest(tracker: PoseTracker, now: float, frames: int) -> np.ndarray:
 
 def run_episode(
     job: PushJob,
+    loop: LoopConfig,
     candidates_fn: CandidatesFn,
     world: Scene,
     planned: ObjectPlacement,
@@ -135,7 +138,10 @@ def run_episode(
     """Push the object standing at ``actual`` in ``world`` (the executing scene) along
     ``u_world`` by the job's push distance, with recovery pushes.
 
-    The job must run closed loop (``PushJobConfig.closed_loop``). The arm first waits
+    Every push, and every ranking roll-out, runs the feedback push with ``loop``'s
+    controller (``control/feedback.py``); a ranking's roll-outs share one tracker draw
+    (the seed of that push's job config), the executions the episode's ``tracker``. The
+    arm first waits
     at home for ``look_time`` while the tracker looks. ``first``: the first push's plans
     and choice, made already for the object at ``planned`` (the evaluation shares them
     between methods, ``candidates`` being their poses): they are re-targeted to the
@@ -145,8 +151,8 @@ def run_episode(
     """
     cfg = EpisodeConfig() if config is None else config
     cfg.validate()
-    if not job.config.closed_loop:
-        raise ConfigError("run_episode needs a closed-loop job (PushJobConfig.closed_loop)")
+    loop.validate()
+    controller = controller_for(job, loop)
     t0 = time.perf_counter()
     u = table_direction(u_world)
     base = job.config
@@ -182,11 +188,16 @@ def run_episode(
                 cands = candidates if k == 0 else None
                 if cands is None:
                     cands = candidates_fn(placement, placement.direction_to_object(u_k), k)
-                outcome = job.decide(cands, u_k, placement, q_start=q_arm)
+                ranking = feedback_executor(
+                    controller, partial(PoseTracker, loop.tracker, job.config.seed), placement
+                )
+                outcome = job.decide(cands, u_k, placement, q_start=q_arm, executor=ranking)
+            executor = feedback_executor(
+                controller, lambda: tracker, job.planner.placement, target_xy=goal
+            )
             outcome = job.execute_chosen(
-                outcome, placement, data=data, recorder=recorder, scene=world,
-                tracker=tracker, target_xy=goal,
-            )  # fmt: skip
+                outcome, placement, data=data, recorder=recorder, scene=world, executor=executor
+            )
             result.outcomes.append(outcome)
             r = outcome.execution
             if r is None:
