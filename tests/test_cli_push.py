@@ -118,7 +118,7 @@ def test_open_loop_push_is_the_papers_single_push(box_path, tmp_path, capsys):
 @pytest.mark.parametrize(
     "extra, message",
     [
-        (["--reality", "gap", "--goal", "0.1,0"], "single push"),
+        (["--reality", "gap", "--goal", "0.1,0", "--open-loop"], "closed loop"),
         (["--direction", "1,0,1"], "table plane"),
         (["--position", "0.5,0"], "workspace"),
         (["--method", "magic"], "unknown method"),

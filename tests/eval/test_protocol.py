@@ -347,7 +347,7 @@ def test_a_folder_of_the_earlier_trial_rules_is_refused(tmp_path):
     del key["trial_rules"]  # what a folder of an earlier dexnoma holds
     (tmp_path / "config.json").write_text(json.dumps({"resume_key": key}))
     (tmp_path / "results.jsonl").write_text(_log_line("box_000", 0))
-    with pytest.raises(ConfigError, match="trial_rules 1; now 2.*new --out"):
+    with pytest.raises(ConfigError, match="trial_rules 1; now 3.*new --out"):
         run_protocol("procedural:1:100", tmp_path, config, compute=False)
 
 

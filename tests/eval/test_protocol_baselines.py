@@ -51,13 +51,16 @@ def store(tmp_path_factory):
 def test_registry_has_the_methods_and_ranking_rows():
     assert set(METHODS) == {
         "dexnoma", "dexnoma-eq3", "dexnoma-robust", "dexnoma-raw", "noranking", "fixed", "nn",
-        "grasp", "grasp-model",
+        "grasp", "grasp-model", "dexnoma-closed", "noranking-closed",
     }  # fmt: skip
+    assert get_method("dexnoma-closed").closed and not get_method("dexnoma").closed
+    assert get_method("noranking-closed").rank_mode == "random"
     assert get_method("nn").rank_mode == "random" and get_method("grasp").rank_mode == "first"
     assert get_method("grasp-model").rank_mode == "first"
     assert get_method("dexnoma-eq3").score == "eq3" and get_method("dexnoma").score is None
     assert get_method("dexnoma-robust").worlds and not get_method("dexnoma").worlds
-    same = {get_method(m).candidates for m in ("dexnoma", "dexnoma-eq3", "dexnoma-robust")}
+    same = {get_method(m).candidates
+            for m in ("dexnoma", "dexnoma-eq3", "dexnoma-robust", "dexnoma-closed")}  # fmt: skip
     assert same == {get_method("noranking").candidates}  # shared samples: paired rows
     assert get_method("dexnoma-raw").candidates not in same  # the samples before clearance
 

@@ -134,7 +134,7 @@ def run(args) -> int:
     placement = ObjectPlacement(x, y, float(np.radians(args.yaw)))
     if args.max_pushes < 1:
         raise ConfigError(f"--max-pushes must be at least 1, got {args.max_pushes}")
-    closed = not args.open_loop and args.goal is None
+    closed = not args.open_loop
     config = PushJobConfig(rank_mode=method.rank_mode, workers=args.workers, seed=args.seed)
     bx, by = config.arm.workspace
     if abs(x) > bx or abs(y) > by:
@@ -143,8 +143,11 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     gap = RealityGap.from_mode(args.reality)
-    if gap.enabled and args.goal is not None:
-        raise ConfigError("--reality gap is for a single push; run --goal with --reality nominal")
+    if gap.enabled and args.goal is not None and args.open_loop:
+        raise ConfigError(
+            "an open-loop multi-step push reads the simulation between pushes; run --goal "
+            "--reality gap closed loop (without --open-loop)"
+        )
     mesh, T_obj_input = load_object(args.mesh, scale=args.scale)
     parts = list(convex_decomposition(mesh).parts)
     seen, seen_parts = mesh, parts
@@ -181,6 +184,10 @@ def run(args) -> int:
         "closed_loop": closed,
         "reality": gap.to_dict(),
     }
+    actual, world = placement, job
+    if gap.enabled:
+        actual, world = _gap_world(gap, mesh, parts, config, placement, args.seed)
+        doc["reality_draw"] = {"placement": actual.to_dict(), "physics": world.draw.to_dict()}
     if args.goal is not None:
         goal = np.array(_xy(args.goal, "--goal"))
         obstacles = np.array([_xy(o, "--obstacle") for o in args.obstacle]).reshape(-1, 2)
@@ -188,12 +195,9 @@ def run(args) -> int:
         doc.update(goal=goal.tolist(), obstacles=obstacles.tolist(), multistep=ms_config.to_dict())
         write_json(out / "config.json", doc)
         return _multistep(
-            args, job, method, ctx, source, placement, goal, obstacles, ms_config, out, t_all
-        )
-    actual, world = placement, job
-    if gap.enabled:
-        actual, world = _gap_world(gap, mesh, parts, config, placement, args.seed)
-        doc["reality_draw"] = {"placement": actual.to_dict(), "physics": world.draw.to_dict()}
+            args, job, method, ctx, source, placement, goal, obstacles, ms_config, out, t_all,
+            actual=actual, world=world.scene,
+        )  # fmt: skip
     if not args.open_loop:
         return _closed(args, job, method, ctx, source, placement, actual, world, u, doc, t_all)
     write_json(out / "config.json", doc)
@@ -311,8 +315,9 @@ def _gap_world(gap, mesh, parts, config, placement, seed: int):
 
 
 def _multistep(
-    args, job, method, ctx, source, placement, goal, obstacles, ms_config, out, t_all
-) -> int:
+    args, job, method, ctx, source, placement, goal, obstacles, ms_config, out, t_all,
+    actual, world,
+) -> int:  # fmt: skip
     import numpy as np
 
     from dexnoma.planning.multistep import run_multistep
@@ -320,18 +325,32 @@ def _multistep(
 
     discs = [(o, ms_config.obstacle_radius, (0.8, 0.25, 0.2, 0.5)) for o in obstacles]
     discs.append((goal, ms_config.goal_tolerance, (0.2, 0.8, 0.3, 0.6)))
-    video = push_video(job, placement, np.array([1.0, 0.0, 0.0]), enabled=args.video, discs=discs)
+    video = push_video(job, placement, np.array([1.0, 0.0, 0.0]), enabled=args.video,
+                       discs=discs, scene=world)  # fmt: skip
     samples = {}
 
     def candidates_fn(pl, u_obj, step):
         samples[step] = (pl, method.candidates(ctx, u_obj, args.n, args.seed + step))
         return samples[step][1]
 
-    result = run_multistep(job, candidates_fn, placement, goal, obstacles, ms_config, video)
+    loop = None
+    if args.open_loop:
+        result = run_multistep(job, candidates_fn, placement, goal, obstacles, ms_config, video)
+    else:
+        from dexnoma.control.feedback import LoopConfig
+        from dexnoma.control.multistep import run_multistep_closed
+        from dexnoma.control.tracker import PoseTracker
+        from dexnoma.eval.config import hash_seed
+
+        loop = LoopConfig()
+        tracker = PoseTracker(loop.tracker, hash_seed("push-tracker", args.seed))
+        result = run_multistep_closed(job, loop, candidates_fn, actual, goal, obstacles,
+                                      ms_config, tracker, world, video)  # fmt: skip
     for k, outcome in enumerate(result.pushes):
         pl, cands = samples[k]
         u_k = outcome.plans[0].u_world
-        write_push_result(out, job, outcome, cands, pl, u_k, source, suffix=f"_{k:02d}")
+        write_push_result(out, job, outcome, cands, pl, u_k, source, suffix=f"_{k:02d}",
+                          loop=loop)  # fmt: skip
     if video is not None:
         video.save(out / "execution.mp4")
     summary = result.summary()
@@ -340,6 +359,7 @@ def _multistep(
         method=method.name,
         goal=goal.tolist(),
         obstacles=obstacles.tolist(),
+        closed_loop=not args.open_loop,
         seconds_total=round(time.perf_counter() - t_all, 3),
     )
     write_json(out / "summary.json", summary)

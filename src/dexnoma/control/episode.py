@@ -115,7 +115,7 @@ class EpisodeResult:
 CandidatesFn = Callable[[ObjectPlacement, np.ndarray, int], np.ndarray]
 
 
-def _at_rest(tracker: PoseTracker, now: float, frames: int) -> np.ndarray:
+def tracked_at_rest(tracker: PoseTracker, now: float, frames: int) -> np.ndarray:
     """The tracked pose ``(7,)``: the mean of the last ``frames`` frames delivered."""
     seen = tracker.frames_between(-np.inf, now)[-frames:]
     return mean_pose(seen)
@@ -170,9 +170,9 @@ def run_episode(
     result = EpisodeResult()
     goal = seen_start = None
     try:
-        _look(world, data, tracker, cfg.look_time)  # the arm waits at home: look first
+        look(world, data, tracker, cfg.look_time)  # the arm waits at home: look first
         for k in range(cfg.max_pushes):
-            seen = _at_rest(tracker, float(data.time), cfg.settle_frames)
+            seen = tracked_at_rest(tracker, float(data.time), cfg.settle_frames)
             placement = ObjectPlacement.from_qpos(seen)
             if k == 0:
                 u_k, distance = u, ex.push_distance
@@ -209,7 +209,7 @@ def run_episode(
             if r.reason == "collision" or r.reason.startswith("numerical"):
                 result.end = r.reason  # the safety stop ends the episode
                 break
-            seen = _at_rest(tracker, float(data.time), cfg.settle_frames)
+            seen = tracked_at_rest(tracker, float(data.time), cfg.settle_frames)
             seen_c = job.scene.object_center_at(seen)[:2]
             result.tracked_distance = float(np.linalg.norm(seen_c - goal))
             if tilt_deg(seen[3:]) > ex.topple_tilt_deg:
@@ -244,7 +244,7 @@ def run_episode(
     return result
 
 
-def _look(world: Scene, data: mujoco.MjData, tracker: PoseTracker, seconds: float) -> None:
+def look(world: Scene, data: mujoco.MjData, tracker: PoseTracker, seconds: float) -> None:
     """Hold the arm and hand where they are for ``seconds`` while the tracker looks."""
     from dexnoma.planning.execute import roll
     from dexnoma.sim.rollouts import ACTUATORS, get_state, state_slices

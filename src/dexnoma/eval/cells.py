@@ -55,6 +55,7 @@ from dexnoma.eval.config import (
     trial_placements,
     trial_worlds,
 )
+from dexnoma.sim.reality import standing_draw
 
 
 @dataclass
@@ -222,7 +223,10 @@ class ObjectRun:
         t0 = time.perf_counter()
         seed = cell_seed(cfg.seed, self.entry.object_id, d)
         placements = trial_placements(cfg, self.entry.object_id, d)
-        worlds = trial_worlds(cfg, self.entry.object_id, d)
+        worlds = [  # as applied: a centre-of-mass shift that keeps the object standing
+            w if w is None else standing_draw(self.true_scene, w)
+            for w in trial_worlds(cfg, self.entry.object_id, d)
+        ]
         record = {
             "object_id": self.entry.object_id,
             "path": self.entry.path,
@@ -358,6 +362,7 @@ class ObjectRun:
             episodes.append(
                 run_episode(
                     self.job,
+                    cfg.loop,
                     recover,
                     scenes[i],
                     self.nominal,

@@ -116,7 +116,8 @@ class ProtocolConfig:
 
 
 # 2: planning seeded per query and bounded by work, collisions stop a trial (1: before)
-TRIAL_RULES = 2
+# 3: a gap world's centre-of-mass shift keeps the object standing (sim/reality.py)
+TRIAL_RULES = 3
 
 
 def direction_vectors(k: int) -> list[np.ndarray]:

@@ -170,7 +170,8 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
             raise ConfigError(
                 f"{out} holds trials made under the rules of an earlier dexnoma (trial_rules "
                 f"{old['trial_rules']}; now {new['trial_rules']}: planning seeded and bounded by "
-                "work, collisions fail a trial); use a new --out folder"
+                "work, collisions fail a trial, gap worlds keep the object standing); use a new "
+                "--out folder"
             )
         if old is not None and old != new:
             diff = ", ".join(

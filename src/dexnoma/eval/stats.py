@@ -173,7 +173,8 @@ def default_pairs(methods: list[str]) -> list[tuple[str, str]]:
     """The comparisons a report shows: every ranked row against ``noranking`` (what the
     ranking is worth), ``dexnoma-robust``, ``dexnoma-eq3`` and ``dexnoma-raw`` against
     ``dexnoma`` (``dexnoma`` first for the last: what the clearance step is worth), and
-    ``dexnoma`` against each baseline."""
+    ``dexnoma`` against each baseline, each closed-loop row against its open-loop row and
+    ``dexnoma-closed`` against ``noranking-closed`` (the ranking's worth in closed loop)."""
     have = set(methods)
     pairs = []
     for a in ("dexnoma", "dexnoma-eq3", "dexnoma-robust"):
@@ -187,4 +188,9 @@ def default_pairs(methods: list[str]) -> list[tuple[str, str]]:
     for b in ("nn", "fixed", "grasp", "grasp-model"):
         if b in have and "dexnoma" in have:
             pairs.append(("dexnoma", b))
+    for a in ("dexnoma", "noranking"):  # what closing the loop is worth, per row
+        if f"{a}-closed" in have and a in have:
+            pairs.append((f"{a}-closed", a))
+    if "dexnoma-closed" in have and "noranking-closed" in have:
+        pairs.append(("dexnoma-closed", "noranking-closed"))  # the ranking, in closed loop
     return pairs

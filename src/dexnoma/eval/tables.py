@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from dexnoma.eval.stats import bootstrap_rate, default_pairs, paired_difference, wilson
 from dexnoma.objects.category import CATEGORIES
 
@@ -296,7 +298,52 @@ def sections(result) -> list[tuple[str, list[str], list[list[str]]]]:
             metrics,
         ),
         ("How the trials ended", ["method", *names], why),
+        *_closed_loop_section(result),
     ]
+
+
+def closed_loop_stats(result) -> dict[str, dict]:
+    """Per closed-loop method: trials, mean pushes per trial, median pushes per success,
+    mean simulated seconds per trial (to the episode's end), and how episodes ended."""
+    out: dict[str, dict] = {}
+    for r in result.records:
+        if not r["method"].endswith("-closed"):
+            continue
+        for t in r["trials"]:
+            if "num_pushes" not in t:
+                continue
+            m = out.setdefault(r["method"], {"pushes": [], "wins": [], "time": [], "ends": {}})
+            m["pushes"].append(t["num_pushes"])
+            m["time"].append(t["episode_sim_time"])
+            if t["success"]:
+                m["wins"].append(t["num_pushes"])
+            m["ends"][t["end"]] = m["ends"].get(t["end"], 0) + 1
+    return {
+        k: {
+            "trials": len(v["pushes"]),
+            "mean_pushes": float(np.mean(v["pushes"])),
+            "median_pushes_per_success": float(np.median(v["wins"])) if v["wins"] else None,
+            "mean_sim_seconds": float(np.mean(v["time"])),
+            "ends": dict(sorted(v["ends"].items())),
+        }
+        for k, v in out.items()
+    }
+
+
+def _closed_loop_section(result) -> list:
+    stats = closed_loop_stats(result)
+    if not stats:
+        return []
+    ends = sorted({e for v in stats.values() for e in v["ends"]})
+    rows = [
+        [m, str(v["trials"]), fmt_number(v["mean_pushes"], 2),
+         "-" if v["median_pushes_per_success"] is None else f"{v['median_pushes_per_success']:g}",
+         fmt_number(v["mean_sim_seconds"], 1), *(str(v["ends"].get(e, 0)) for e in ends)]
+        for m, v in stats.items()
+    ]  # fmt: skip
+    header = ["method", "trials", "pushes per trial", "median pushes per success",
+              "simulated s per trial", *(f"ended {e}" for e in ends)]  # fmt: skip
+    return [("Closed loop: pushes, time and how the episodes ended", header, rows)]
 
 
 def _reality_line(c) -> str:

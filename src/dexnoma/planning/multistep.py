@@ -110,7 +110,8 @@ class MultiStepResult:
     reached: bool = False
     reason: str = ""
     path_time_capped: bool = False  # the table path's search hit its safety-net time cap
-    final_distance: float = float("nan")
+    final_distance: float = float("nan")  # the true distance to the goal (m)
+    observed_final_distance: float = float("nan")  # what the planner saw at the end (m)
     seconds: float = 0.0
 
     def summary(self) -> dict:
@@ -119,6 +120,7 @@ class MultiStepResult:
             "reason": self.reason,
             "num_pushes": len(self.pushes),
             "final_distance_to_goal": round(self.final_distance, 4),
+            "observed_final_distance_to_goal": round(self.observed_final_distance, 4),
             "path": np.round(self.path, 4).tolist(),
             "path_time_capped": self.path_time_capped,
             "object_positions": [np.round(p, 4).tolist() for p in self.positions],
@@ -130,6 +132,16 @@ class MultiStepResult:
 CandidatesFn = Callable[[ObjectPlacement, np.ndarray, int], np.ndarray]
 
 
+Observe = Callable[[mujoco.MjData], np.ndarray]
+ExecutorFor = Callable[[ObjectPlacement, np.ndarray], tuple]
+
+
+def true_pose(scene) -> Observe:
+    """The object's pose ``(7,)`` read from the simulation (the planning world's own)."""
+    o = scene.object_qpos
+    return lambda data: data.qpos[o : o + 7].copy()
+
+
 def run_multistep(
     job: PushJob,
     candidates_fn: CandidatesFn,
@@ -138,8 +150,19 @@ def run_multistep(
     obstacles: np.ndarray,
     config: MultiStepConfig | None = None,
     recorder=None,
+    world=None,
+    observe: Observe | None = None,
+    executors: ExecutorFor | None = None,
+    data: mujoco.MjData | None = None,
 ) -> MultiStepResult:
-    """Push the object from ``start`` to ``goal (2,)`` around ``obstacles (M, 2)``."""
+    """Push the object from ``start`` to ``goal (2,)`` around ``obstacles (M, 2)``.
+
+    ``world``: the executing scene (default the job's); ``observe(data)``: the object's
+    pose as the planner sees it (default the simulation's, ``true_pose``);
+    ``executors(placement, leg_target_xy)``: ``(ranking, execution)`` executors of a leg
+    (default the open-loop replay); ``data``: a state of ``world`` to start from (the
+    arm at home), instead of a reset. ``dexnoma.control.multistep`` passes a tracker and
+    the feedback push."""
     config = MultiStepConfig() if config is None else config
     t0 = time.perf_counter()
     goal = np.asarray(goal, float)[:2]
@@ -151,15 +174,17 @@ def run_multistep(
     if path is None:
         result.reason = "no_path"
         return result
-    scene = job.scene
-    data = mujoco.MjData(scene.model)
-    q_arm = np.asarray(job.config.arm.home, float)
-    q_hand = np.clip(np.zeros(len(scene.finger_qpos)), *scene.ctrl_range.T)
-    reset_arm_scene(scene, data, q_arm, q_hand, start.qpos())
+    scene = job.scene if world is None else world
+    observe = true_pose(scene) if observe is None else observe
+    if data is None:
+        data = mujoco.MjData(scene.model)
+        q_arm = np.asarray(job.config.arm.home, float)
+        q_hand = np.clip(np.zeros(len(scene.finger_qpos)), *scene.ctrl_range.T)
+        reset_arm_scene(scene, data, q_arm, q_hand, start.qpos())
     base_job_config = job.config
     waypoint = 1
     for step in range(config.max_pushes):
-        obj = data.qpos[scene.object_qpos : scene.object_qpos + 7].copy()
+        obj = observe(data)
         xy = obj[:2]
         result.positions.append(xy.copy())
         if np.linalg.norm(goal - xy) <= config.goal_tolerance:
@@ -173,7 +198,13 @@ def run_multistep(
         job.set_config(base_job_config.with_push_distance(dist))
         candidates = candidates_fn(placement, placement.direction_to_object(u), step)
         q_now = data.qpos[scene.arm_qpos].copy()
-        outcome = job.run(candidates, u, placement, q_start=q_now, data=data, recorder=recorder)
+        ranking, execution = (
+            (None, None) if executors is None else executors(placement, path[waypoint])
+        )
+        outcome = job.decide(candidates, u, placement, q_start=q_now, executor=ranking)
+        outcome = job.execute_chosen(
+            outcome, placement, data=data, recorder=recorder, scene=scene, executor=execution
+        )
         result.pushes.append(outcome)
         if outcome.chosen is None:
             result.reason = "no_feasible_pose"
@@ -181,14 +212,16 @@ def run_multistep(
         if outcome.execution is not None and outcome.execution.reason == "collision":
             result.reason = "collision"  # the robot's safety stop ends the run
             break
-        now = data.qpos[scene.object_qpos : scene.object_qpos + 2]
+        now = observe(data)[:2]
         if waypoint < len(path) - 1 and np.linalg.norm(path[waypoint] - now) < config.min_push:
             waypoint += 1
     job.set_config(base_job_config)
-    xy = data.qpos[scene.object_qpos : scene.object_qpos + 2].copy()
+    xy = observe(data)[:2]
     if not result.positions or np.any(result.positions[-1] != xy):
         result.positions.append(xy)
-    result.final_distance = float(np.linalg.norm(goal - xy))
+    true_xy = data.qpos[scene.object_qpos : scene.object_qpos + 2].copy()
+    result.final_distance = float(np.linalg.norm(goal - true_xy))  # the verdict: the truth
+    result.observed_final_distance = float(np.linalg.norm(goal - xy))
     stopped = result.reason == "collision"
     result.reached = result.final_distance <= config.goal_tolerance and not stopped
     if result.reached:

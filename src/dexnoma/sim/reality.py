@@ -8,7 +8,11 @@ A draw scales the sliding, torsional and rolling friction of the object and tabl
 ``friction_object`` and of the hand geoms by ``friction_hand`` (MuJoCo takes the larger
 coefficient of a contact pair: object–table is the scaled 0.5, hand–object the hand's),
 the object's mass and inertia by ``mass``, and shifts its centre of mass by ``com_shift``
-(x, y of the object frame, i.e. in the table plane for the upright object). The scene's
+(x, y of the object frame, i.e. in the table plane for the upright object), at most so far
+that the object still stands: ``standing_draw`` keeps the shifted centre of mass at least
+``STANDING_MARGIN`` inside the footprint the object rests on (a real object with an
+off-centre mass stood on the table before the robot came; a draw that tipped it over by
+itself would fail every method: ``benchmarks/gap_at_rest.py``). The scene's
 ``MjModel`` is copied, never changed in place; ``mj_setConst`` refreshes the constants.
 Ranges and where they come from: ``docs/eval.md`` ("Reality gap"). The perceived mesh
 (sampling, planning and ranking on a degraded copy) is ``dexnoma.objects.perceive``.
@@ -111,8 +115,72 @@ def draw_physics(gap: PhysicsGap, rng: np.random.Generator) -> PhysicsDraw:
     )
 
 
+STANDING_MARGIN = 0.003  # m: the shifted centre of mass stays this far inside the footprint
+SETTLE_STEPS = 50  # steps the unperturbed object settles before its contacts are read
+
+
+def footprint(scene: Scene) -> np.ndarray:
+    """``(K, 2)`` the object's footprint in its frame: the convex hull (counter-clockwise)
+    of its contact points with the table when it rests, unperturbed, at the origin;
+    fewer than 3 points when it rests on a point or a line (a ball, a lying cylinder)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    model = scene.model
+    data = mujoco.MjData(model)
+    o = scene.object_qpos
+    data.qpos[o : o + 7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    mujoco.mj_forward(model, data)
+    if len(scene.arm_ctrl):  # the arm (and the hand) hold their rest pose, far above
+        data.ctrl[scene.arm_ctrl] = data.qpos[scene.arm_qpos]
+    lo, hi = scene.ctrl_range[:, 0], scene.ctrl_range[:, 1]
+    data.ctrl[scene.finger_ctrl] = np.clip(data.qpos[scene.finger_qpos], lo, hi)
+    for _ in range(SETTLE_STEPS):
+        mujoco.mj_step(model, data)
+    role = scene.geom_role
+    pts = []
+    for c in data.contact[: data.ncon]:
+        pair = {role[c.geom1], role[c.geom2]}
+        if pair == {ROLE_OBJECT, ROLE_TABLE}:
+            pts.append(c.pos[:2])
+    if len(pts) < 3:
+        return np.zeros((0, 2))
+    xy = data.qpos[o : o + 2]
+    w, _, _, z = data.qpos[o + 3 : o + 7]
+    yaw = 2.0 * np.arctan2(z, w)
+    R = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])  # world -> object
+    local = (np.asarray(pts) - xy) @ R.T
+    try:
+        return local[ConvexHull(local).vertices]
+    except (QhullError, ValueError):  # collinear: a line to stand on
+        return np.zeros((0, 2))
+
+
+def standing_draw(scene: Scene, draw: PhysicsDraw, margin: float = STANDING_MARGIN) -> PhysicsDraw:
+    """``draw`` with its centre-of-mass shift scaled down (towards none) so that the shifted
+    centre stays ``margin`` inside the object's ``footprint``; no shift when even the
+    unshifted centre is not that far inside (a ball rests on a point)."""
+    shift = np.asarray(draw.com_shift, dtype=np.float64)
+    if not shift.any():
+        return draw
+    hull = footprint(scene)
+    if len(hull) < 3:
+        return replace(draw, com_shift=(0.0, 0.0))
+    edges = np.roll(hull, -1, axis=0) - hull
+    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1)  # outward for a CCW hull
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    c0 = np.asarray(scene.object_com, dtype=np.float64)[:2]
+    slack = -margin - np.einsum("ij,ij->i", normals, c0 - hull)  # >= 0 inside with margin
+    if (slack < 0).any():
+        return replace(draw, com_shift=(0.0, 0.0))
+    rate = normals @ shift
+    grow = rate > 1e-12
+    s = float(min(1.0, (slack[grow] / rate[grow]).min())) if grow.any() else 1.0
+    return replace(draw, com_shift=(float(s * shift[0]), float(s * shift[1])))
+
+
 def perturbed_model(scene: Scene, draw: PhysicsDraw) -> mujoco.MjModel:
-    """A copy of ``scene.model`` with ``draw`` applied (module docstring)."""
+    """A copy of ``scene.model`` with ``draw`` applied (module docstring; the caller
+    passes a ``standing_draw``)."""
     model = copy.copy(scene.model)
     role = scene.geom_role
     surface = (role == ROLE_OBJECT) | (role == ROLE_TABLE)
@@ -127,7 +195,9 @@ def perturbed_model(scene: Scene, draw: PhysicsDraw) -> mujoco.MjModel:
 
 
 def perturbed_scene(scene: Scene, draw: PhysicsDraw) -> Scene:
-    """``scene`` with its model replaced by :func:`perturbed_model` (indices unchanged)."""
+    """``scene`` with its model replaced by :func:`perturbed_model` of the
+    :func:`standing_draw` of ``draw`` (indices unchanged)."""
+    draw = standing_draw(scene, draw)
     model = perturbed_model(scene, draw)
     com = np.asarray(scene.object_com, dtype=np.float64).copy()
     com[:2] += np.asarray(draw.com_shift)
