@@ -246,19 +246,12 @@ def run_episode(
 
 def look(world: Scene, data: mujoco.MjData, tracker: PoseTracker, seconds: float) -> None:
     """Hold the arm and hand where they are for ``seconds`` while the tracker looks."""
-    from dexnoma.planning.execute import roll
-    from dexnoma.sim.rollouts import ACTUATORS, get_state, state_slices
+    from dexnoma.control.stream import TrackedWorld
+    from dexnoma.sim.rollouts import ACTUATORS, get_state
 
-    model = world.model
-    n = max(1, int(round(seconds / model.opt.timestep)))
-    control = np.repeat(get_state(model, data, ACTUATORS)[None], n, axis=0)
-    t0 = float(data.time)
-    o = world.object_qpos
-    tracker.capture_until(np.array([t0]), data.qpos[None, o : o + 7])
-    state, _, _ = roll(model, data, control)
-    qp, _ = state_slices(model)
-    oq = np.arange(qp.start, qp.stop)[o : o + 7]
-    tracker.capture_until(t0 + (np.arange(n) + 1) * model.opt.timestep, state[:, oq])
+    n = max(1, int(round(seconds / world.model.opt.timestep)))
+    hold = get_state(world.model, data, ACTUATORS)
+    TrackedWorld(world, data, tracker).step(np.repeat(hold[None], n, axis=0))
 
 
 def _retarget(job, first: PushOutcome, candidates, planned, seen, u, q_arm, cfg: EpisodeConfig):

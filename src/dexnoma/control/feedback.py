@@ -42,23 +42,22 @@ from dataclasses import asdict, dataclass, field
 import mujoco
 import numpy as np
 
+from dexnoma.control.stream import TrackedWorld, arm_controls
 from dexnoma.control.tracker import PoseTracker, TrackerConfig, mean_pose
 from dexnoma.errors import ConfigError
 from dexnoma.planning.execute import (
     ExecuteConfig,
     ExecutionResult,
-    Recorded,
     judge_pose,
     judge_run,
     reset_arm_scene,
-    roll,
 )
 from dexnoma.planning.ik import ArmIK, IKConfig
 from dexnoma.planning.plan import CandidatePlan
 from dexnoma.planning.robot import ArmConfig
 from dexnoma.planning.trajectory import JointTrajectory, TimingConfig, free_segment
 from dexnoma.planning.world import ObjectPlacement, table_direction
-from dexnoma.sim.rollouts import ACTUATORS, get_state, state_slices
+from dexnoma.sim.rollouts import ACTUATORS, get_state
 from dexnoma.sim.scene import Scene
 from dexnoma.sim.trial import tilt_deg
 
@@ -145,64 +144,6 @@ class PushController:
         return self.model_scene.object_center_at(pose)
 
 
-class _Stream:
-    """The simulated world as the loop steps it: records every stretch and shows each
-    one to the tracker (the camera sees the true object)."""
-
-    def __init__(self, scene: Scene, data: mujoco.MjData, tracker: PoseTracker):
-        self.scene, self.data, self.tracker = scene, data, tracker
-        self.t_begin = float(data.time)
-        self.parts: list[Recorded] = []
-        self.trouble = None
-        qp, _ = state_slices(scene.model)
-        self._oq = np.arange(qp.start, qp.stop)[scene.object_qpos : scene.object_qpos + 7]
-        self._look(np.array([data.time]), self.object_pose()[None])
-
-    def object_pose(self) -> np.ndarray:
-        o = self.scene.object_qpos
-        return self.data.qpos[o : o + 7].copy()
-
-    @property
-    def now(self) -> float:
-        return float(self.data.time)
-
-    def _look(self, times: np.ndarray, poses: np.ndarray) -> None:
-        self.tracker.capture_until(times, poses)
-
-    def step(self, control: np.ndarray) -> bool:
-        """Step ``control (n, nu)``; False once MuJoCo warned (the run then ends)."""
-        if not len(control):
-            return True
-        t0 = self.now
-        state, sens, trouble = roll(self.scene.model, self.data, control)
-        times = t0 + (np.arange(len(state)) + 1) * self.scene.model.opt.timestep
-        self.parts.append(Recorded(state, sens, control, times - self.t_begin))
-        self._look(times, state[:, self._oq])
-        if trouble is not None:
-            self.trouble = trouble
-            return False
-        return True
-
-    def recorded(self) -> Recorded:
-        if not self.parts:
-            raise ConfigError("nothing was simulated")
-        return Recorded(
-            np.concatenate([p.state for p in self.parts]),
-            np.concatenate([p.sens for p in self.parts]),
-            np.concatenate([p.control for p in self.parts]),
-            np.concatenate([p.times for p in self.parts]),
-            self.trouble,
-        )
-
-
-def _controls(base: np.ndarray, scene: Scene, q_from: np.ndarray, q_to: np.ndarray, n: int):
-    """``(n, nu)`` controls moving the arm targets linearly from ``q_from`` to ``q_to``."""
-    out = np.repeat(base[None], n, axis=0)
-    s = (np.arange(n) + 1) / n
-    out[:, scene.arm_ctrl] = q_from + s[:, None] * (q_to - q_from)
-    return out
-
-
 def execute_closed(
     scene: Scene,
     controller: PushController,
@@ -241,7 +182,7 @@ def execute_closed(
     else:
         lo, hi = scene.ctrl_range[:, 0], scene.ctrl_range[:, 1]
         data.ctrl[scene.finger_ctrl] = np.clip(traj.hand[0], lo, hi)
-    stream = _Stream(scene, data, tracker)
+    stream = TrackedWorld(scene, data, tracker)
     t_begin = stream.t_begin
     start_pose = stream.object_pose()
     c0, q0 = data.xipos[scene.object_body].copy(), start_pose[3:].copy()
@@ -342,7 +283,7 @@ def execute_closed(
         if not solved:
             info["stop"] = "ik"
             break
-        ok = stream.step(_controls(base, scene, q_cmd, q_new[-1], n_tick))
+        ok = stream.step(arm_controls(base, scene, q_cmd, q_new[-1], n_tick))
         q_cmd = q_new[-1]
         info["ticks"] += 1
     if not info["stop"]:
@@ -352,7 +293,7 @@ def execute_closed(
     # 3. hold, then retract along the final heading and up
     n_hold = int(round(controller.timing.hold_time / dt))
     if ok:
-        ok = stream.step(_controls(base, scene, q_cmd, q_cmd, n_hold))
+        ok = stream.step(arm_controls(base, scene, q_cmd, q_cmd, n_hold))
     t_hold_end = stream.now - t_begin - dt / 2
     rest = tracker.frames_between(stream.now - controller.timing.hold_time / 2, stream.now)
     seen_end = mean_pose(rest) if rest else tracker.latest(stream.now).pose
