@@ -9,7 +9,8 @@ obstacle centre (obstacles are discs, 20 cm radius in the paper). Legs longer th
 ``max_push`` are split. Each push re-reads the object's pose from the simulation, aims at
 the next waypoint from where the object really is, asks ``candidates_fn(placement, u_obj,
 step)`` for fresh hand poses in the object frame, and plans, ranks and executes them with
-the ``PushJob`` (the approach starts where the arm is; the previous push ends lifted).
+the ``PushJob`` (the approach starts where the arm is; the previous push ends lifted). An
+object that has toppled (tilted past the topple bound) ends the run: no push stands it up.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from dexnoma.errors import ConfigError
 from dexnoma.planning.execute import reset_arm_scene
 from dexnoma.planning.push import PushJob, PushOutcome
 from dexnoma.planning.world import ObjectPlacement
+from dexnoma.sim.trial import tilt_deg
 
 
 @dataclass(frozen=True)
@@ -212,7 +214,11 @@ def run_multistep(
         if outcome.execution is not None and outcome.execution.reason == "collision":
             result.reason = "collision"  # the robot's safety stop ends the run
             break
-        now = observe(data)[:2]
+        seen = observe(data)
+        if tilt_deg(seen[3:]) > job.config.execute.topple_tilt_deg:
+            result.reason = "toppled"  # no push stands it up again
+            break
+        now = seen[:2]
         if waypoint < len(path) - 1 and np.linalg.norm(path[waypoint] - now) < config.min_push:
             waypoint += 1
     job.set_config(base_job_config)
@@ -222,7 +228,7 @@ def run_multistep(
     true_xy = data.qpos[scene.object_qpos : scene.object_qpos + 2].copy()
     result.final_distance = float(np.linalg.norm(goal - true_xy))  # the verdict: the truth
     result.observed_final_distance = float(np.linalg.norm(goal - xy))
-    stopped = result.reason == "collision"
+    stopped = result.reason in ("collision", "toppled")
     result.reached = result.final_distance <= config.goal_tolerance and not stopped
     if result.reached:
         result.reason = "ok"
