@@ -32,6 +32,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
 
     from conditions import conditions
+
     from dexnoma.data.units import list_objects
     from dexnoma.eval.config import ProtocolConfig, trial_placements, trial_worlds
     from dexnoma.objects.decompose import convex_decomposition
