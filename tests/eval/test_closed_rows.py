@@ -52,3 +52,37 @@ def test_the_report_pairs_closed_with_open_and_counts_the_pushes(closed_run):
     from dexnoma.eval.stats import default_pairs
 
     assert ("noranking-closed", "noranking") in default_pairs(result.methods)
+
+
+def test_both_closed_rows_track_each_trial_with_the_same_stream(
+    menagerie_root, tmp_path, monkeypatch
+):
+    import dexnoma.control.tracker as tracker_module
+    from dexnoma.eval.config import rank_tracker_seed, tracker_seed
+
+    seen: dict[str, list[int]] = {}
+    current = {"method": None}
+    real = tracker_module.PoseTracker
+
+    class Recording(real):
+        def __init__(self, config, seed):
+            seen.setdefault(current["method"], []).append(int(seed))
+            super().__init__(config, seed)
+
+    monkeypatch.setattr(tracker_module, "PoseTracker", Recording)
+    objects = "procedural:1:100"
+    for method in ("noranking-closed", "dexnoma-closed"):
+        current["method"] = method
+        config = ProtocolConfig(methods=(method,), directions=1, trials=2, n=16, frames=False,
+                                metrics=False)  # fmt: skip
+        result = run_protocol(objects, tmp_path / method, config)
+    oid = result.records[0]["object_id"]
+    trial_streams = {tracker_seed(0, oid, 0, t) for t in range(2)}
+    ranking_stream = rank_tracker_seed(0, oid, 0)
+    for method, seeds in seen.items():
+        assert trial_streams <= set(seeds), method  # every trial's own stream
+    a = [s for s in seen["noranking-closed"] if s in trial_streams]
+    b = [s for s in seen["dexnoma-closed"] if s in trial_streams]
+    assert a == b  # the same streams, trial by trial, for both rows
+    assert ranking_stream in seen["dexnoma-closed"]  # the ranking's roll-outs: their own stream
+    assert ranking_stream not in a
