@@ -111,7 +111,7 @@ def test_a_query_plans_the_same_whatever_was_planned_before(menagerie_root):
 def test_the_multistep_example_is_the_same_every_run_and_reaches_its_goal(menagerie_root, tmp_path):
     """Twice, in fresh processes (one with the other core busy): the same path, the same
     pushes and object positions, and the object within the goal tolerance (the README's
-    multi-step example, ``fixed`` pose, on an 8 × 8 × 12 cm box)."""
+    multi-step example, closed loop, ``fixed`` pose, on an 8 × 8 × 12 cm box)."""
     import trimesh
 
     box = trimesh.creation.box((0.08, 0.08, 0.12))
@@ -138,7 +138,9 @@ def test_the_multistep_example_is_the_same_every_run_and_reaches_its_goal(menage
     assert a["final_distance_to_goal"] <= 0.05
     assert (tmp_path / "run0" / "plan_00.json").exists()
     path = np.array(a["path"])
-    assert np.allclose(path[0], [-0.2, -0.1]) and np.allclose(path[-1], [0.2, -0.1])
+    # closed loop (the default): the path starts where the tracker sees the object
+    assert np.allclose(path[0], [-0.2, -0.1], atol=0.005)
+    assert np.allclose(path[-1], [0.2, -0.1])
     for key in ("path", "object_positions", "final_distance_to_goal", "num_pushes"):
         assert a[key] == b[key], key
     strip = [{k: v for k, v in p.items() if k != "seconds"} for p in a["pushes"]]
