@@ -27,7 +27,8 @@ linearly to it over the tick. The push stops when the tracked centre is within
 ``extra_travel`` beyond the plan (``max_travel``); it aborts, and says so, when the
 tracked tilt passes ``abort_tilt_deg`` (a topple is coming: ``tilt``), the object left
 the palm's line by ``lost_lateral`` (``lost``), the object moved less than
-``stall_distance`` in ``stall_time`` of pushing (``stalled``) or the IK failed (``ik``).
+``stall_distance`` in ``stall_time`` of pushing (``stalled``) or the IK failed (``ik``);
+a MuJoCo warning ends the run (``numerical``).
 Then the palm holds for the plan's hold time and retracts along the final heading and up.
 The verdict (``judge_run``) reads the true world, as for an open-loop push.
 """
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
@@ -61,8 +63,8 @@ from dexnoma.sim.rollouts import ACTUATORS, get_state
 from dexnoma.sim.scene import Scene
 from dexnoma.sim.trial import tilt_deg
 
-STOPS = ("reached", "max_travel", "tilt", "lost", "stalled", "ik")
-ABORTS = frozenset({"tilt", "lost", "stalled", "ik"})
+STOPS = ("reached", "max_travel", "tilt", "lost", "stalled", "ik", "numerical")
+ABORTS = frozenset({"tilt", "lost", "stalled", "ik", "numerical"})
 
 
 @dataclass(frozen=True)
@@ -167,8 +169,6 @@ def execute_closed(
     judged against the true start + the push distance, as for an open-loop push. The
     result's ``loop`` says how the push ended (``STOPS``) and what the tracker saw.
     """
-    import time
-
     wall0 = time.perf_counter()
     c, cfg = controller.loop, config
     c.validate()
@@ -200,7 +200,7 @@ def execute_closed(
     ok = stream.step(pre)
     q_cmd = traj.arm[push[0]].copy()
     frames = tracker.frames_between(-np.inf, stream.now)[-c.rest_frames :]
-    info: dict = {"stop": "ik" if not ok else "", "ticks": 0}
+    info: dict = {"stop": "" if ok else "numerical", "ticks": 0}
     if not frames:
         raise ConfigError("the tracker delivered no frame before the push; slow its latency")
     seen_start = mean_pose(frames)
