@@ -123,6 +123,7 @@ def test_open_loop_push_is_the_papers_single_push(box_path, tmp_path, capsys):
         (["--position", "0.5,0"], "workspace"),
         (["--method", "magic"], "unknown method"),
         (["--max-pushes", "0"], "--max-pushes"),
+        (["--time-budget", "-1"], "--time-budget"),
         (["--goal", "0,0", "--obstacle", "0,0"], "inside an obstacle"),
     ],
 )

@@ -60,6 +60,8 @@ def test_recovery_turns_an_off_target_push_into_a_success(wide_box, allegro):
                            candidates=cands)  # fmt: skip
 
     once = episode(replace(blind, max_pushes=1))
+    budget = episode(replace(blind, sim_time_budget=1.0))  # spent by the first push
+    assert len(budget.pushes) == 1 and budget.end == "time_budget"
     assert not once.success and once.reason == "off_target" and once.end == "max_pushes"
     assert once.pushes[0].loop["stop"] == "lost"  # it slid off the palm, and the loop saw it
     result = episode(blind)
@@ -112,5 +114,7 @@ def test_bad_episode_settings_are_config_errors():
 
     with pytest.raises(ConfigError, match="max-pushes"):
         EpisodeConfig(max_pushes=0).validate()
+    with pytest.raises(ConfigError, match="time-budget"):
+        EpisodeConfig(sim_time_budget=0.0).validate()
     with pytest.raises(ConfigError, match="control rate"):
         LoopConfig(control_hz=0.0).validate()

@@ -83,6 +83,13 @@ def register(subparsers: Any) -> None:
         default=3,
         help="closed loop: pushes per episode, the first included (default 3)",
     )
+    p.add_argument(
+        "--time-budget",
+        type=float,
+        default=None,
+        help="closed loop: no new push after this many seconds of the episode (simulated "
+        "time, so the same command gives the same run; default: none)",
+    )
     p.add_argument("--workers", type=int, default=None, help="rollout threads (default: all)")
     p.add_argument("--goal", default=None, help="multi-step: goal position X,Y (m)")
     p.add_argument(
@@ -231,7 +238,9 @@ def _closed(args, job, method, ctx, source, placement, actual, world, u, doc, t_
     from dexnoma.push_result import push_video, write_json, write_push_result
 
     out = Path(args.out)
-    loop, episode_config = LoopConfig(), EpisodeConfig(max_pushes=args.max_pushes)
+    loop = LoopConfig()
+    episode_config = EpisodeConfig(max_pushes=args.max_pushes, sim_time_budget=args.time_budget)
+    episode_config.validate()
     tracker_seed = hash_seed("push-tracker", args.seed)
     doc.update(loop=loop.to_dict(), episode=episode_config.to_dict(), tracker_seed=tracker_seed)
     write_json(out / "config.json", doc)

@@ -15,7 +15,8 @@ through the tracker only (``settle_frames`` frames averaged), and
   centre cannot turn it back), or when a push hit something (the safety stop);
 - otherwise re-poses the perceived mesh at the tracked pose, asks ``candidates_fn`` for
   fresh poses along the line to the goal, and samples, plans (from where the arm is),
-  ranks and executes a new push, up to ``max_pushes`` pushes.
+  ranks and executes a new push, up to ``max_pushes`` pushes or until ``sim_time_budget``
+  seconds of simulated time have passed (a budget in work, not in wall-clock seconds).
 
 The verdict is the paper's, in the true world, against the object's true start: the
 centre within the success distance of the true start plus the push distance, turned at
@@ -56,12 +57,15 @@ class EpisodeConfig:
     retarget_xy: float = 0.002  # m: a shared first plan is re-planned beyond this offset
     retarget_yaw_deg: float = 1.0
     retarget_tries: int = 8  # candidates re-planned, best ranked first
+    sim_time_budget: float | None = None  # s of simulated time after which no push starts
 
     def validate(self) -> None:
         if isinstance(self.max_pushes, bool) or not isinstance(self.max_pushes, int):
             raise ConfigError(f"--max-pushes must be an integer, got {self.max_pushes!r}")
         if self.max_pushes < 1:
             raise ConfigError(f"--max-pushes must be >= 1, got {self.max_pushes}")
+        if self.sim_time_budget is not None and not self.sim_time_budget > 0:
+            raise ConfigError(f"--time-budget must be > 0 s, got {self.sim_time_budget}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -172,6 +176,9 @@ def run_episode(
     try:
         look(world, data, tracker, cfg.look_time)  # the arm waits at home: look first
         for k in range(cfg.max_pushes):
+            if k and cfg.sim_time_budget is not None and data.time >= cfg.sim_time_budget:
+                result.end = "time_budget"
+                break
             seen = tracked_at_rest(tracker, float(data.time), cfg.settle_frames)
             placement = ObjectPlacement.from_qpos(seen)
             if k == 0:
