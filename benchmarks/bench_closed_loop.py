@@ -43,7 +43,8 @@ def main(argv=None) -> int:
     print(conditions())
     method, loop = get_method("dexnoma"), LoopConfig()
     u = np.array([1.0, 0.0, 0.0])
-    entries = list_objects(f"procedural:{args.objects}:{args.seed}", Path(args.workdir))
+    workdir = Path(args.workdir) / f"procedural_{args.objects}_{args.seed}"
+    entries = list_objects(f"procedural:{args.objects}:{args.seed}", workdir)
     for entry in entries:
         mesh, _ = load_object(entry.path)
         parts = list(convex_decomposition(mesh).parts)
