@@ -34,8 +34,8 @@ from functools import partial
 import mujoco
 import numpy as np
 
-from dexnoma.control.feedback import LoopConfig, controller_for, feedback_executor
-from dexnoma.control.tracker import PoseTracker, mean_pose
+from dexnoma.control.feedback import LoopConfig, controller_for, feedback_executor, wrap_angle
+from dexnoma.control.tracker import PoseTracker
 from dexnoma.errors import ConfigError
 from dexnoma.planning.execute import ExecutionResult, judge_pose, reset_arm_scene
 from dexnoma.planning.push import PushJob, PushOutcome
@@ -119,12 +119,6 @@ class EpisodeResult:
 CandidatesFn = Callable[[ObjectPlacement, np.ndarray, int], np.ndarray]
 
 
-def tracked_at_rest(tracker: PoseTracker, now: float, frames: int) -> np.ndarray:
-    """The tracked pose ``(7,)``: the mean of the last ``frames`` frames delivered."""
-    seen = tracker.frames_between(-np.inf, now)[-frames:]
-    return mean_pose(seen)
-
-
 def run_episode(
     job: PushJob,
     loop: LoopConfig,
@@ -179,7 +173,7 @@ def run_episode(
             if k and cfg.sim_time_budget is not None and data.time >= cfg.sim_time_budget:
                 result.end = "time_budget"
                 break
-            seen = tracked_at_rest(tracker, float(data.time), cfg.settle_frames)
+            seen = tracker.at_rest(float(data.time), cfg.settle_frames)
             placement = ObjectPlacement.from_qpos(seen)
             if k == 0:
                 u_k, distance = u, ex.push_distance
@@ -216,7 +210,7 @@ def run_episode(
             if r.reason == "collision" or r.reason.startswith("numerical"):
                 result.end = r.reason  # the safety stop ends the episode
                 break
-            seen = tracked_at_rest(tracker, float(data.time), cfg.settle_frames)
+            seen = tracker.at_rest(float(data.time), cfg.settle_frames)
             seen_c = job.scene.object_center_at(seen)[:2]
             result.tracked_distance = float(np.linalg.norm(seen_c - goal))
             if tilt_deg(seen[3:]) > ex.topple_tilt_deg:
@@ -271,8 +265,7 @@ def _retarget(job, first: PushOutcome, candidates, planned, seen, u, q_arm, cfg:
     job.planner.set_placement(planned)
     near = (
         math.hypot(seen.x - planned.x, seen.y - planned.y) <= cfg.retarget_xy
-        and abs(math.degrees((seen.yaw - planned.yaw + math.pi) % (2 * math.pi) - math.pi))
-        <= cfg.retarget_yaw_deg
+        and abs(math.degrees(wrap_angle(seen.yaw - planned.yaw))) <= cfg.retarget_yaw_deg
     )
     if first.chosen is None or near or candidates is None:
         return first

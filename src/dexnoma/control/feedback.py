@@ -116,18 +116,14 @@ def thread_ik(arm: ArmConfig, config: IKConfig) -> ArmIK:
     return cache[key]
 
 
-def _rz(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _wrap(angle: float) -> float:
+def wrap_angle(angle: float) -> float:
+    """``angle`` (rad) wrapped into [-π, π)."""
     return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
-def _yaw(quat: np.ndarray) -> float:
-    w, x, y, z = quat
-    return math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+def _yaw(pose: np.ndarray) -> float:
+    """The yaw (rad) of a free-joint pose ``(7,)``, as its planar placement has it."""
+    return ObjectPlacement.from_qpos(pose).yaw
 
 
 @dataclass(frozen=True)
@@ -199,13 +195,12 @@ def execute_closed(
     pre[:, scene.arm_ctrl] = traj.arm_targets((np.arange(n_pre) + 1) * dt)
     ok = stream.step(pre)
     q_cmd = traj.arm[push[0]].copy()
-    frames = tracker.frames_between(-np.inf, stream.now)[-c.rest_frames :]
     info: dict = {"stop": "" if ok else "numerical", "ticks": 0}
-    if not frames:
+    if tracker.latest(stream.now) is None:
         raise ConfigError("the tracker delivered no frame before the push; slow its latency")
-    seen_start = mean_pose(frames)
+    seen_start = tracker.at_rest(stream.now, c.rest_frames)
     c_start = controller.centre(seen_start)[:2]
-    yaw_start = _yaw(seen_start[3:])
+    yaw_start = _yaw(seen_start)
     goal = c_start + cfg.push_distance * u[:2] if target_xy is None else np.asarray(target_xy)
     goal = np.asarray(goal, dtype=np.float64)[:2]
 
@@ -250,14 +245,14 @@ def execute_closed(
             break
         to_goal = goal - seen_c
         if np.linalg.norm(to_goal) > c.freeze_distance:
-            want = _wrap(math.atan2(to_goal[1], to_goal[0]) - theta_u)
+            want = wrap_angle(math.atan2(to_goal[1], to_goal[0]) - theta_u)
             lim = math.radians(c.max_steer_deg)
             want = float(np.clip(want, -lim, lim))
             rate = math.radians(c.max_steer_rate_deg) * dt_c
             steer += float(np.clip(want - steer, -rate, rate))
         w = np.array([math.cos(theta_u + steer), math.sin(theta_u + steer)])
         n_w = np.array([-w[1], w[0]])
-        turn = _wrap(_yaw(frame.pose[3:]) - yaw_start)
+        turn = wrap_angle(_yaw(frame.pose) - yaw_start)
         err = float(n_w @ (seen_c - p_cmd[:2])) - l0 + c.yaw_lateral_gain * turn
         lost_for = lost_for + dt_c if abs(err) > c.lost_lateral else 0.0
         if lost_for >= 3 * dt_c:
@@ -277,7 +272,7 @@ def execute_closed(
         offset += float(v_cmd @ n_w) * dt_c
         max_steer, max_lateral = max(max_steer, abs(steer)), max(max_lateral, abs(offset))
         T_cmd = np.eye(4)
-        T_cmd[:3, :3] = _rz(steer) @ T_pre[:3, :3]
+        T_cmd[:3, :3] = ObjectPlacement(yaw=steer).rotation() @ T_pre[:3, :3]
         T_cmd[:3, 3] = p_cmd
         q_new, solved = ik.solve_path(T_cmd[None], q_meas)
         if not solved:

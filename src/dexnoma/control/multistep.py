@@ -19,7 +19,7 @@ from functools import partial
 import mujoco
 import numpy as np
 
-from dexnoma.control.episode import look, tracked_at_rest
+from dexnoma.control.episode import look
 from dexnoma.control.feedback import LoopConfig, controller_for, feedback_executor
 from dexnoma.control.tracker import PoseTracker
 from dexnoma.planning.execute import reset_arm_scene
@@ -52,7 +52,7 @@ def run_multistep_closed(
     controller = controller_for(job, loop)
 
     def observe(d: mujoco.MjData) -> np.ndarray:
-        return tracked_at_rest(tracker, float(d.time), settle_frames)
+        return tracker.at_rest(float(d.time), settle_frames)
 
     def executors(placement: ObjectPlacement, target_xy: np.ndarray):
         ranking = feedback_executor(

@@ -132,6 +132,11 @@ class PoseTracker:
         k = min(len(self._frames), int(math.floor(due / self.period)) + 1) - 1
         return self._frames[k] if k >= 0 else None
 
+    def at_rest(self, now: float, frames: int) -> np.ndarray:
+        """``(7,)`` the mean (``mean_pose``) of the last ``frames`` frames delivered by
+        ``now``: the tracked pose of an object at rest."""
+        return mean_pose(self.frames_between(-np.inf, now)[-frames:])
+
     def frames_between(self, t0: float, t1: float) -> list[TrackedPose]:
         """The delivered frames captured in ``[t0, t1 − latency_s]`` (averaging at rest)."""
         due = t1 - self.config.latency_s + 1e-9

@@ -42,11 +42,9 @@ def trial_dict(i: int, placement, result, world=None) -> dict:
 def episode_trial_dict(i: int, placement, episode, world=None) -> dict:
     """One closed-loop trial: ``trial_dict``'s fields for the episode's end (judged
     against the true start), its pushes, how it ended and what the tracker saw."""
+    out = trial_dict(i, placement, None, world)  # index, placement, world; "infeasible"
     if episode is None:
-        return trial_dict(i, placement, None, world)
-    out = {"index": i, "placement": {k: round(v, 5) for k, v in placement.to_dict().items()}}
-    if world is not None:
-        out["world"] = world.to_dict()
+        return out
     pushes = episode.pushes
     out.update(
         success=bool(episode.success),
