@@ -8,7 +8,9 @@
 - ``dexnoma``: ``n`` samples of the diffusion model (DDIM), ranked by Eq. 3 with the
   run's score (``--rank eq3|eq3+fail``); ``dexnoma-eq3``: the same samples ranked by the
   paper's Eq. 3 (δ = 0); ``dexnoma-robust``: the same samples ranked by the Eq. 3 terms
-  averaged over K simulated worlds of the reality gap (``--rank-worlds``). The model
+  averaged over K simulated worlds of the reality gap (``--rank-worlds``); ``dexnoma-prob``:
+  the same samples, Eq. 3's best ``k`` re-simulated in K sampled worlds and chosen by the
+  lower bound of their probability of success (``ranking/robust.py``). The model
   methods' samples pass through the synthesis pipeline's clearance step
   (``generative/clearance.py``) unless ``MethodContext.clearance`` is off;
 - ``dexnoma-raw``: the same draws as sampled, ranked like ``dexnoma`` (the clearance
@@ -116,7 +118,8 @@ CandidatesFn = Callable[[MethodContext, np.ndarray, int, int], np.ndarray]
 class Method:
     """A pose source and how the job picks one. ``score``: the Eq. 3 weights of an
     ``eq3`` method (``None``: the run's ``--rank``); ``worlds``: rank over the K sampled
-    worlds of the reality gap instead of one nominal roll-out."""
+    worlds of the reality gap instead of one nominal roll-out; ``prob``: the two-stage
+    ranking on the probability of success (``ranking/robust.py``)."""
 
     name: str
     candidates: CandidatesFn
@@ -125,6 +128,7 @@ class Method:
     score: str | None = None
     worlds: bool = False
     closed: bool = False  # the feedback push and recovery (control/episode.py)
+    prob: bool = False
 
 
 def raw_model_candidates(ctx: MethodContext, u_obj: np.ndarray, n: int, seed: int) -> np.ndarray:
@@ -186,6 +190,13 @@ METHODS: dict[str, Method] = {
         "eq3",
         "diffusion samples, Eq. 3 averaged over K sampled worlds",
         worlds=True,
+    ),
+    "dexnoma-prob": Method(
+        "dexnoma-prob",
+        model_candidates,
+        "eq3",
+        "diffusion samples, Eq. 3's top k re-scored by the bound on P(success) over K worlds",
+        prob=True,
     ),
     "dexnoma-raw": Method(
         "dexnoma-raw",

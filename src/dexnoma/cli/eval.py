@@ -32,9 +32,10 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--reality",
         default="gap",
-        choices=("gap", "nominal"),
+        choices=("gap", "wide", "nominal"),
         help="gap (default): trials execute in perturbed physics on the true mesh while "
-        "planning and ranking see a perceived mesh; nominal: the world that plans judges",
+        "planning and ranking see a perceived mesh; wide: the same with a physics gap wider "
+        "than the rankers' prior; nominal: the world that plans judges",
     )
     p.add_argument(
         "--rank",

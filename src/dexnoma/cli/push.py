@@ -68,8 +68,9 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--reality",
         default="nominal",
-        choices=("nominal", "gap"),
-        help="gap: plan on a perceived mesh, execute on the true one in perturbed physics",
+        choices=("nominal", "gap", "wide"),
+        help="gap: plan on a perceived mesh, execute on the true one in perturbed physics; "
+        "wide: a wider physics gap than the rankers assume",
     )
     p.add_argument(
         "--open-loop",

@@ -21,7 +21,8 @@ import numpy as np
 from dexnoma.control.feedback import LoopConfig
 from dexnoma.errors import ConfigError
 from dexnoma.eval.defaults import DEFAULT_METHODS
-from dexnoma.sim.reality import PhysicsDraw, RealityGap, draw_physics
+from dexnoma.ranking.robust import ProbRankConfig
+from dexnoma.sim.reality import PhysicsDraw, PhysicsGap, RealityGap, draw_physics
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,10 @@ class ProtocolConfig:
     of the chosen pose; ``reality``: the gap between the planning and the executing world
     (``dexnoma.sim.reality``); ``rank``: the score of ``dexnoma`` and ``dexnoma-robust``
     (``eq3`` or ``eq3+fail``); ``rank_worlds``: K, the sampled worlds of ``dexnoma-robust``;
-    ``loop`` (the feedback push and its tracker) and ``max_pushes``: the closed-loop rows.
+    ``loop`` (the feedback push and its tracker) and ``max_pushes``: the closed-loop rows;
+    ``prob``: the two-stage ranking of ``dexnoma-prob`` (``ranking/robust.py``); ``prior``:
+    the physics the rankers' sampled worlds are drawn from (the standard gap, also when
+    the trials run in a wider one, ``--reality wide``).
     """
 
     methods: tuple[str, ...] = DEFAULT_METHODS
@@ -69,6 +73,8 @@ class ProtocolConfig:
     rank_worlds: int = 4
     loop: LoopConfig = field(default_factory=LoopConfig)
     max_pushes: int = 3
+    prob: ProbRankConfig = field(default_factory=ProbRankConfig)
+    prior: PhysicsGap = field(default_factory=PhysicsGap)
 
     def validate(self) -> None:
         from dexnoma.baselines.methods import METHODS, get_method
@@ -96,6 +102,8 @@ class ProtocolConfig:
             raise ConfigError("placement noise must be >= 0 (and at most 5 cm in x, y)")
         self.reality.validate()
         self.loop.validate()
+        self.prob.validate()
+        self.prior.validate()
         rank_config(self.rank)
 
     def resume_key(self) -> dict:
@@ -209,15 +217,19 @@ def rank_scales(config: ProtocolConfig, object_id: str) -> list[tuple[float, flo
     return [tuple(float(v) for v in rng.uniform(lo, hi, 3)) for _ in range(config.rank_worlds)]
 
 
-def rank_worlds(config: ProtocolConfig, object_id: str, direction_index: int) -> list[RankWorld]:
-    """The K worlds of ``dexnoma-robust`` for one (object, direction): drawn from the gap's
-    ranges (also in nominal mode: the ranking expects a gap) on a stream independent of
-    the evaluation's (``trial_worlds``, ``trial_placements``)."""
+def rank_worlds(
+    config: ProtocolConfig, object_id: str, direction_index: int, count: int | None = None
+) -> list[RankWorld]:
+    """The rankers' ``count`` (default ``rank_worlds``, K) worlds for one (object,
+    direction): physics drawn from ``config.prior`` (also in nominal mode: the ranking
+    expects a gap), a noisy placement and one of the ``rank_scales`` (cyclically), on a
+    stream independent of the evaluation's (``trial_worlds``, ``trial_placements``); the
+    first K of a longer list are the K of a shorter one."""
     rng = np.random.default_rng(hash_seed("rank-world", config.seed, object_id, direction_index))
     scales = rank_scales(config, object_id)
     out = []
-    for k in range(config.rank_worlds):
-        physics = draw_physics(config.reality.physics, rng)
+    for k in range(config.rank_worlds if count is None else count):
+        physics = draw_physics(config.prior, rng)
         (placement,) = _placements(config, rng, 1)
-        out.append(RankWorld(physics, placement, scales[k]))
+        out.append(RankWorld(physics, placement, scales[k % len(scales)]))
     return out

@@ -34,7 +34,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from dexnoma.errors import ConfigError, DexnomaError
@@ -49,6 +49,7 @@ from dexnoma.eval.config import (  # noqa: F401  (the protocol's public names)
     trial_placements,
     trial_worlds,
 )
+from dexnoma.sim.reality import PhysicsGap
 
 EVAL_BACKENDS = ("local", "ray")
 RESULTS_NAME = "results.jsonl"
@@ -164,8 +165,10 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
             old.setdefault("trial_rules", 1)  # before deterministic planning and safety stops
             if old.get("grasp_model") is None:  # no grasp-model cells yet: they may be added
                 old["grasp_model"] = new.get("grasp_model")
-            for key in ("loop", "max_pushes"):  # before the closed-loop rows: none to differ
+            for key in ("loop", "max_pushes", "prob"):  # before those rows: none to differ
                 old.setdefault(key, new[key])
+            # before the rankers had their own prior, they drew from the default gap's
+            old.setdefault("prior", json.loads(json.dumps(asdict(PhysicsGap()))))
         if old is not None and old["trial_rules"] != new["trial_rules"]:
             raise ConfigError(
                 f"{out} holds trials made under the rules of an earlier dexnoma (trial_rules "

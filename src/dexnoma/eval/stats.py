@@ -171,16 +171,17 @@ def paired_difference(
 
 def default_pairs(methods: list[str]) -> list[tuple[str, str]]:
     """The comparisons a report shows: every ranked row against ``noranking`` (what the
-    ranking is worth), ``dexnoma-robust``, ``dexnoma-eq3`` and ``dexnoma-raw`` against
-    ``dexnoma`` (``dexnoma`` first for the last: what the clearance step is worth), and
+    ranking is worth), ``dexnoma-prob``, ``dexnoma-robust``, ``dexnoma-eq3`` and
+    ``dexnoma-raw`` against ``dexnoma`` (``dexnoma`` first for the last: what the clearance
+    step is worth), and
     ``dexnoma`` against each baseline, each closed-loop row against its open-loop row and
     ``dexnoma-closed`` against ``noranking-closed`` (the ranking's worth in closed loop)."""
     have = set(methods)
     pairs = []
-    for a in ("dexnoma", "dexnoma-eq3", "dexnoma-robust"):
+    for a in ("dexnoma", "dexnoma-prob", "dexnoma-eq3", "dexnoma-robust"):
         if a in have and "noranking" in have:
             pairs.append((a, "noranking"))
-    for a in ("dexnoma-robust", "dexnoma-eq3"):
+    for a in ("dexnoma-prob", "dexnoma-robust", "dexnoma-eq3"):
         if a in have and "dexnoma" in have:
             pairs.append((a, "dexnoma"))
     if "dexnoma-raw" in have and "dexnoma" in have:

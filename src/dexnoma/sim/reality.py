@@ -1,6 +1,6 @@
 """The reality gap: the world that executes differs from the world that plans and ranks.
 
-    gap = RealityGap()                                   # mode "gap" (RealityGap.nominal(): none)
+    gap = RealityGap()                                   # mode "gap"; "wide", "nominal" (none)
     draw = draw_physics(gap.physics, rng)                # one trial's world, PhysicsDraw
     real = perturbed_scene(scene, draw)                  # a Scene with a perturbed MjModel copy
 
@@ -30,7 +30,7 @@ from dexnoma.errors import ConfigError
 from dexnoma.objects.perceive import PerceptionConfig
 from dexnoma.sim.scene import ROLE_HAND, ROLE_OBJECT, ROLE_TABLE, Scene
 
-REALITY_MODES = ("gap", "nominal")
+REALITY_MODES = ("gap", "wide", "nominal")
 
 
 @dataclass(frozen=True)
@@ -52,11 +52,17 @@ class PhysicsGap:
             raise ConfigError(f"reality gap com_xy must be in [0, 0.05] m, got {self.com_xy}")
 
 
+# a gap wider than the one the rankers assume (their prior is PhysicsGap()): issue 29
+WIDE_PHYSICS = PhysicsGap(friction_object=(0.4, 1.6), friction_hand=(0.4, 1.6), mass=(0.3, 3.0))
+
+
 @dataclass(frozen=True)
 class RealityGap:
     """``mode="gap"``: every trial executes in a world drawn from ``physics`` on the true
     mesh, while sampling, planning and ranking see ``perception``'s degraded mesh;
-    ``mode="nominal"``: no gap (the placement noise of the protocol applies in both)."""
+    ``mode="wide"``: the same with ``WIDE_PHYSICS`` (friction × U[0.4, 1.6], mass ×
+    U[0.3, 3]), wider than the rankers' prior; ``mode="nominal"``: no gap (the placement
+    noise of the protocol applies in both)."""
 
     mode: str = "gap"
     physics: PhysicsGap = field(default_factory=PhysicsGap)
@@ -64,17 +70,19 @@ class RealityGap:
 
     @property
     def enabled(self) -> bool:
-        return self.mode == "gap"
+        return self.mode != "nominal"
 
     @staticmethod
     def from_mode(mode: str) -> RealityGap:
         if mode not in REALITY_MODES:
-            raise ConfigError(f"--reality {mode!r}: use gap or nominal")
+            raise ConfigError(f"--reality {mode!r}: use {', '.join(REALITY_MODES)}")
+        if mode == "wide":
+            return RealityGap(mode=mode, physics=WIDE_PHYSICS)
         return RealityGap(mode=mode)
 
     def validate(self) -> None:
         if self.mode not in REALITY_MODES:
-            raise ConfigError(f"--reality {self.mode!r}: use gap or nominal")
+            raise ConfigError(f"--reality {self.mode!r}: use {', '.join(REALITY_MODES)}")
         self.physics.validate()
         self.perception.validate()
 

@@ -168,7 +168,7 @@ def load_push_view(path: Path, options: ViewOptions) -> ViewData:
         final = ex.get("final_object_pose")
         extra = push_items(path_T[:, :3, 3], traj.phases, obj_mesh, final)
         if ex:
-            gap = (run_cfg.get("reality") or {}).get("mode") == "gap"
+            gap = (run_cfg.get("reality") or {}).get("mode") in ("gap", "wide")
             info["execution"] = (
                 f"{'success' if ex.get('success') else 'failure'} ({ex.get('reason')}), "
                 f"{100 * float(ex.get('distance_to_target', float('nan'))):.1f} cm from the "

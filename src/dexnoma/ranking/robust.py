@@ -1,0 +1,119 @@
+"""A ranking that bets on the probability of success, in two stages.
+
+    cfg = ProbRankConfig()                                # k = 8 plans, K = 16 worlds
+    top = shortlist(nominal_scores, feasible, cfg.top_k)  # stage 1: Eq. 3 of one roll-out
+    stats = world_stats(runs_per_world, top)              # stage 2: K roll-outs of each
+    best = choose_robust(stats, nominal_scores, cfg)      # the highest bound wins
+
+Stage 1 is the nominal ranking: one roll-out of every feasible plan, scored by Eq. 3.
+Stage 2 re-simulates the ``top_k`` best of them in K worlds drawn from the ranker's prior
+(physics, placement and perceived-shape draws: ``eval.config.rank_worlds``; a roll-out ends
+as soon as it has failed, ``ExecuteConfig.stop_early``). A plan's score is the one-sided
+Wilson lower bound of its success probability over the K worlds at ``confidence``, less
+``topple_weight`` times its topple frequency (a topple ends what a closed loop could still
+recover); the highest score wins, ties broken by the nominal Eq. 3 score. Its prediction
+is the plain fraction of successful worlds. With ``top_k`` covering every feasible plan
+the two stages are the full K-world ranking.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from dexnoma.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class ProbRankConfig:
+    """``top_k`` plans re-scored over ``worlds`` sampled worlds; the Wilson bound's one-sided
+    ``confidence``; ``topple_weight``: what a topple costs beyond being a failure."""
+
+    top_k: int = 8
+    worlds: int = 16
+    confidence: float = 0.9
+    topple_weight: float = 0.5
+
+    def validate(self) -> None:
+        for name in ("top_k", "worlds"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"--prob-{name.replace('_', '-')} must be an integer >= 1")
+        if not 0.5 <= self.confidence < 1.0:
+            raise ConfigError(f"ranking confidence must be in [0.5, 1), got {self.confidence}")
+        if self.topple_weight < 0:
+            raise ConfigError("ranking topple_weight must be >= 0")
+
+    @property
+    def z(self) -> float:
+        from scipy.stats import norm
+
+        return float(norm.ppf(self.confidence))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def wilson_lower(successes: int, n: int, z: float) -> float:
+    """The Wilson score interval's lower end for ``successes`` of ``n`` at normal quantile
+    ``z`` (0 for ``n == 0``)."""
+    if n <= 0:
+        return 0.0
+    p = successes / n
+    centre = p + z * z / (2 * n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, (centre - half) / (1 + z * z / n))
+
+
+def shortlist(scores: np.ndarray, feasible: np.ndarray, k: int) -> list[int]:
+    """The ``k`` feasible plans with the lowest finite Eq. 3 ``scores (N,)``, best first
+    (ties in index order)."""
+    scores = np.asarray(scores, float)
+    usable = np.flatnonzero(np.asarray(feasible, bool) & np.isfinite(scores))
+    order = usable[np.argsort(scores[usable], kind="stable")]
+    return [int(i) for i in order[:k]]
+
+
+def _verdict(result) -> str:
+    return result.push_reason or result.reason
+
+
+def world_stats(worlds: list[list], idx: list[int], z: float, topple_weight: float) -> dict:
+    """Per plan index in ``idx``: its roll-outs ``worlds[w][j]`` (``j``: position in
+    ``idx``) summed up as ``n``, ``successes``, ``p_success``, ``p_topple``, ``lcb`` and
+    ``score`` (``lcb − topple_weight · p_topple``); ``failures``: the verdicts' counts. A
+    plan never simulated (``None`` in every world: infeasible) has no entry."""
+    out = {}
+    for j, i in enumerate(idx):
+        runs = [w[j] for w in worlds if w[j] is not None]
+        n = len(runs)
+        if n == 0:
+            continue
+        s = sum(bool(r.success) for r in runs)
+        topples = sum(_verdict(r) == "toppled" for r in runs)
+        fails: dict[str, int] = {}
+        for r in runs:
+            if not r.success:
+                fails[r.reason] = fails.get(r.reason, 0) + 1
+        lcb = wilson_lower(s, n, z)
+        p_topple = topples / n
+        out[i] = {
+            "n": n,
+            "successes": s,
+            "p_success": s / n,
+            "p_topple": p_topple,
+            "lcb": lcb,
+            "score": lcb - topple_weight * p_topple,
+            "failures": fails,
+        }
+    return out
+
+
+def choose_robust(stats: dict, nominal_scores: np.ndarray) -> int | None:
+    """The plan of ``stats`` (:func:`world_stats`) with the highest ``score``, ties broken by
+    the lower nominal Eq. 3 score, then the lower index; ``None`` when empty."""
+    if not stats:
+        return None
+    return min(stats, key=lambda i: (-stats[i]["score"], float(nominal_scores[i]), i))
