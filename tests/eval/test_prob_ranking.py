@@ -144,3 +144,39 @@ def test_two_stages_equal_the_full_k_world_ranking_when_k_covers_every_plan(prob
     assert stats[prob["chosen"]]["successes"] == robust["chosen"]["successes"]
     # a shortlist of one is the nominal ranking's choice
     assert robust["shortlist"][0] == nominal["chosen"]
+
+
+def test_the_wide_gap_is_wider_than_the_rankers_prior():
+    from dexnoma.eval.config import ProtocolConfig, rank_worlds, trial_worlds
+    from dexnoma.sim.reality import WIDE_PHYSICS, PhysicsGap, RealityGap
+
+    wide = ProtocolConfig(trials=60, reality=RealityGap.from_mode("wide"), rank_worlds=60)
+    wide.validate()
+    assert wide.reality.enabled and wide.reality.physics == WIDE_PHYSICS
+    trials = trial_worlds(wide, "mug", 0)
+    fo = np.array([w.friction_object for w in trials])
+    mass = np.array([w.mass for w in trials])
+    assert 0.4 <= fo.min() < 0.6 and 1.4 < fo.max() <= 1.6
+    assert 0.3 <= mass.min() < 0.5 and 2.0 < mass.max() <= 3.0
+    # the rankers still assume the standard gap: their prior did not widen
+    assert wide.prior == PhysicsGap()
+    ranked = [w.physics for w in rank_worlds(wide, "mug", 0)]
+    assert min(w.friction_object for w in ranked) >= 0.6 and max(w.mass for w in ranked) <= 2.0
+    assert ranked == [w.physics for w in rank_worlds(ProtocolConfig(rank_worlds=60), "mug", 0)]
+
+
+def test_reliability_bins_cells_by_their_prediction():
+    from types import SimpleNamespace
+
+    from dexnoma.eval.tables import reliability
+
+    def cell(p, successes):
+        return {"method": "m", "predicted": {"p_success": p}, "successes": successes,
+                "num_trials": 5}  # fmt: skip
+
+    records = [cell(0.05, 0), cell(0.93, 5), cell(1.0, 4), cell(0.55, 2), cell(0.5, 3)]
+    bins = reliability(SimpleNamespace(methods=["m"], records=records))["m"]
+    assert [b["bin"] for b in bins] == [[0.0, 0.1], [0.5, 0.6], [0.9, 1.0]]
+    assert [b["cells"] for b in bins] == [1, 2, 2]
+    assert bins[1]["predicted"] == pytest.approx(0.525) and bins[1]["rate"] == pytest.approx(0.5)
+    assert bins[2]["rate"] == pytest.approx(0.9) and bins[2]["trials"] == 10

@@ -26,7 +26,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--methods",
         default=",".join(DEFAULT_METHODS),
-        help="comma-separated: dexnoma, dexnoma-eq3, dexnoma-robust, dexnoma-raw, nn, "
+        help="comma-separated: dexnoma, dexnoma-eq3, dexnoma-robust, dexnoma-prob, dexnoma-raw, "
+        "nn, "
         f"noranking, fixed, grasp, grasp-model (default: {','.join(DEFAULT_METHODS)})",
     )
     p.add_argument(
@@ -45,6 +46,10 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--rank-worlds", type=int, default=4, help="sampled worlds of dexnoma-robust (4)"
+    )
+    p.add_argument("--prob-top-k", type=int, default=8, help="plans dexnoma-prob re-simulates (8)")
+    p.add_argument(
+        "--prob-worlds", type=int, default=16, help="sampled worlds of dexnoma-prob (16)"
     )
     p.add_argument("--trials", type=int, default=5, help="noisy trials per direction (5)")
     p.add_argument("--directions", type=int, default=3, help="directions per object (3)")
@@ -104,6 +109,12 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="set corrupt lines of REPORT/results.jsonl aside and run their cells again",
     )
+    p.add_argument(
+        "--ceiling",
+        action="store_true",
+        help="also roll out every feasible dexnoma candidate in its cell's trial worlds, in "
+        "hindsight: the oracle and the choices' ranks (an analysis, never a method row)",
+    )
     p.add_argument("--out", required=True, help="report folder (re-run to resume)")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
     p.set_defaults(func=run)
@@ -113,6 +124,7 @@ def run(args) -> int:
     from dexnoma.errors import ConfigError
     from dexnoma.eval.protocol import NoiseConfig, ProtocolConfig, run_protocol
     from dexnoma.eval.report import write_report
+    from dexnoma.ranking.robust import ProbRankConfig
     from dexnoma.sim.reality import RealityGap
 
     if args.backend != "ray" and (args.address or args.ray_workers):
@@ -147,6 +159,7 @@ def run(args) -> int:
         reality=RealityGap.from_mode(args.reality),
         rank=args.rank,
         rank_worlds=args.rank_worlds,
+        prob=ProbRankConfig(top_k=args.prob_top_k, worlds=args.prob_worlds),
     )
     result = run_protocol(
         args.objects,
@@ -159,6 +172,10 @@ def run(args) -> int:
         address=args.address,
         ray_workers=args.ray_workers,
     )
+    if args.ceiling and not args.report_only:
+        from dexnoma.eval.ceiling import run_ceiling
+
+        run_ceiling(args.objects, args.out, config, args.backend, args.address, args.ray_workers)
     paths, summary = write_report(result, args.out)
     if args.json:
         print_json(summary)
@@ -180,6 +197,13 @@ def run(args) -> int:
         lines.append(
             f"  {d['a']} - {d['b']}: {100 * d['difference']:+.0f} points{ci}, "
             f"McNemar p {d['mcnemar_p']:.3g} ({d['trials']} paired trials)"
+        )
+    c = summary.get("ceiling")
+    if c:
+        lines.append(
+            f"  ceiling: oracle {_pct(c['oracle'])}, pool mean {_pct(c['pool_mean'])}, "
+            f"{_pct(c['robust_candidates'])} of candidates succeed in >= 4 of 5 worlds "
+            f"({c['cells']} cells)"
         )
     lines.append(f"report: {paths['html']}")
     sys.stdout.write("\n".join(lines) + "\n")

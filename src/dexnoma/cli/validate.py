@@ -52,6 +52,14 @@ def register(subparsers: Any) -> None:
         default=None,
         help="initial penetration (m) above which a pose fails untried (default 0.001)",
     )
+    p.add_argument(
+        "--worlds",
+        type=int,
+        default=0,
+        help="also push every pose in M worlds drawn from the reality gap's prior (physics, "
+        "placement, shape): labels p_success, p_topple, world_success, world_reason (0: off)",
+    )
+    p.add_argument("--worlds-seed", type=int, default=0, help="seed of the --worlds draws")
     p.add_argument("--render", default=None, help="folder: PNG frames + MP4 of the first pose")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
     p.set_defaults(func=run)
@@ -122,6 +130,16 @@ def run(args) -> int:
         u = None
     if pf.task != "grasp" and u is None:
         raise ConfigError("the pose file has no direction; pass --direction X,Y")
+    if args.worlds < 0:
+        raise ConfigError(f"--worlds {args.worlds}: use 0 (off) or a count >= 1")
+    if args.worlds and pf.task == "grasp":
+        raise ConfigError("--worlds labels push and pull poses; the pose file holds grasps")
+    worlds_cfg = None
+    if args.worlds:
+        from dexnoma.sim.robust_labels import WorldsConfig
+
+        worlds_cfg = WorldsConfig(worlds=args.worlds, seed=args.worlds_seed)
+        worlds_cfg.validate()
     scene_cfg = SceneConfig()
     if args.timestep is not None:
         scene_cfg = dataclasses.replace(
@@ -173,7 +191,21 @@ def run(args) -> int:
     for name, arr in pf.labels.items():
         if name not in labels and len(arr) == len(pf):
             labels[name] = np.asarray(arr)[rows]
+    worlds_summary = None
+    if worlds_cfg is not None:
+        from dexnoma.sim.robust_labels import label_worlds, world_labels, worlds_summary_of
+
+        t1 = time.perf_counter()
+        robust = world_labels(mesh, parts, report.poses, u, worlds_cfg, config, args.workers)
+        labels.update(robust)
+        worlds_summary = worlds_summary_of(robust, report.num_original)
+        worlds_summary["seconds"] = round(time.perf_counter() - t1, 3)
     cfg = {"validate": config.to_dict(), "source": pf.config, "poses": str(Path(args.poses))}
+    if worlds_cfg is not None:
+        cfg["worlds"] = {
+            "config": worlds_cfg.to_dict(),
+            "draws": [w.to_dict() for w in label_worlds(worlds_cfg)],
+        }
     cfg.update(mesh_scale=scale, object_pose=pose_mode)
     out = save_poses(
         args.out,
@@ -191,6 +223,8 @@ def run(args) -> int:
     )
     summary = report.summary()
     summary.update(out=str(out), task=pf.task, workers=args.workers or default_workers())
+    if worlds_summary is not None:
+        summary["worlds"] = worlds_summary
     if pf.task == "grasp":
         summary["protocol"] = args.protocol
         # report.summary() names the pre-grasp rule: "given" (the pose file's pregrasp
@@ -214,4 +248,12 @@ def run(args) -> int:
             f"{summary['num_augmented_kept']} augmented kept; "
             f"{summary['trials_per_second']:.1f} trials/s; wrote {out}\n"
         )
+        if worlds_summary is not None:
+            w = worlds_summary
+            mix = ", ".join(f"{k} {v}" for k, v in sorted(w["failure_mix"].items()))
+            sys.stdout.write(
+                f"in {args.worlds} worlds: mean p_success {w['mean_p_success']:.3f}, "
+                f"{w['robust']}/{w['num_poses']} poses succeed in at least half; "
+                f"failures: {mix or 'none'}\n"
+            )
     return 0

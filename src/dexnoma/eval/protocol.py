@@ -34,7 +34,7 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from dexnoma.errors import ConfigError, DexnomaError
@@ -59,7 +59,9 @@ CONFIG_NAME = "config.json"
 @dataclass
 class ProtocolResult:
     """Records of this run's cells (objects × directions × methods, in that order; done
-    ones included), the objects, the methods skipped (name → why) and timings."""
+    ones included), the objects, the methods skipped (name → why) and timings;
+    ``ceiling``: the hindsight rows of the same cells, where ``--ceiling`` ran
+    (``eval/ceiling.py``)."""
 
     config: ProtocolConfig
     records: list[dict]
@@ -68,6 +70,7 @@ class ProtocolResult:
     skipped_methods: dict[str, str]
     seconds: float
     new_cells: int = 0
+    ceiling: list[dict] = field(default_factory=list)
 
 
 # ------------------------------------------------------------------ the results log

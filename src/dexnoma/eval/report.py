@@ -36,6 +36,7 @@ from dexnoma.eval.tables import (  # noqa: F401  (the report's public names)
     cell_text,
     intro_lines,
     paired_rows,
+    reliability,
     sections,
     table_rows,
 )
@@ -174,8 +175,36 @@ def summary(result, out: Path) -> dict:
             }
             for m, c in calibration(result).items()
         },  # fmt: skip
+        "reliability": {
+            m: [
+                {
+                    k: _json_num(v) if isinstance(v, float) else v
+                    for k, v in b.items()
+                    if k in ("bin", "cells", "predicted", "rate", "trials")
+                }
+                for b in bins
+            ]
+            for m, bins in reliability(result).items()
+        },  # fmt: skip
+        "ceiling": ceiling_json(result),
         "seconds": round(result.seconds, 2),
     }
+
+
+def ceiling_json(result) -> dict | None:
+    """The ceiling table (``eval/ceiling.py``) rounded for ``summary.json``, or ``None``."""
+    from dexnoma.eval.ceiling import ceiling_summary
+
+    if not result.ceiling:
+        return None
+    c = ceiling_summary(result.ceiling, result.records)
+    methods = c.pop("methods")
+    out = {k: _json_num(v) if isinstance(v, float) else v for k, v in c.items()}
+    out["methods"] = {
+        m: {k: _json_num(v) if isinstance(v, float) else v for k, v in x.items()}
+        for m, x in methods.items()
+    }
+    return out
 
 
 def _json_num(x):
@@ -184,10 +213,15 @@ def _json_num(x):
 
 def write_report(result, out: str | Path) -> tuple[dict[str, Path], dict]:
     """Write every output of the module docstring; returns ``(paths, summary)``."""
+    from dataclasses import replace
+
     from dexnoma.atomic import atomic_write_text
+    from dexnoma.eval.ceiling import ceiling_rows
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if not result.ceiling:  # a folder where --ceiling ran: its rows of these cells
+        result = replace(result, ceiling=ceiling_rows(out, result.records))
     table, long = write_csv(result, out)
     rates, paired = write_rates_csv(result, out)
     plots = write_plots(result, out)

@@ -192,6 +192,74 @@ def calibration(result) -> dict[str, dict]:
     return out
 
 
+RELIABILITY_BINS = 10
+
+
+def reliability(result) -> dict[str, list[dict]]:
+    """Per method with predictions, the reliability table: its cells binned by predicted
+    success in deciles (``[0, 0.1)`` … ``[0.9, 1]``), each bin's cells, mean prediction and
+    realised success of its trials (Wilson interval); empty bins are left out."""
+    out = {}
+    for m in result.methods:
+        rs = [r for r in result.records if r["method"] == m and r.get("predicted")]
+        if not rs:
+            continue
+        bins: dict[int, list] = {}
+        for r in rs:
+            q = r["predicted"]["p_success"]
+            bins.setdefault(min(int(q * RELIABILITY_BINS), RELIABILITY_BINS - 1), []).append(r)
+        out[m] = [
+            {
+                "bin": [b / RELIABILITY_BINS, (b + 1) / RELIABILITY_BINS],
+                "cells": len(sub),
+                "predicted": sum(r["predicted"]["p_success"] for r in sub) / len(sub),
+                **_rate(sum(r["successes"] for r in sub), sum(r["num_trials"] for r in sub)),
+            }
+            for b, sub in sorted(bins.items())
+        ]
+    return out
+
+
+def _reliability_table(result) -> list[list[str]]:
+    return [
+        [m, f"{pct(b['bin'][0])}–{pct(b['bin'][1])}%", str(b["cells"]),
+         f"{pct(b['predicted'])}%", _rate_text(b)]
+        for m, bins in reliability(result).items()
+        for b in bins
+    ]  # fmt: skip
+
+
+def _ceiling_section(result) -> list[tuple[str, list[str], list[list[str]]]]:
+    """The ceiling's table where ``--ceiling`` ran (``eval/ceiling.py``), else none."""
+    from dexnoma.eval.ceiling import ceiling_summary
+
+    if not result.ceiling:
+        return []
+    c = ceiling_summary(result.ceiling, result.records)
+    T = result.config.trials
+    rows = [
+        ["oracle (best candidate per cell)", f"{pct(c['oracle'])}%", f"{c['cells']} cells"],
+        ["pool mean (a random feasible pick)", f"{pct(c['pool_mean'])}%", ""],
+        [
+            f"candidates succeeding in ≥ {c['robust_need']} of {T} worlds",
+            f"{pct(c['robust_candidates'])}%",
+            "",
+        ],  # fmt: skip
+        ["cells with such a candidate", f"{pct(c['cells_with_robust'])}%", ""],
+    ]
+    for m, x in c["methods"].items():
+        rows.append([
+            f"{m}: its choice in hindsight (trials)",
+            f"{pct(x['hindsight_success'])}% ({pct(x['trial_success'])}%)",
+            f"{x['better_candidates']:.1f} candidates better, percentile {pct(x['percentile'])}",
+        ])  # fmt: skip
+    title = (
+        "Ceiling: every feasible candidate in its cell's trial worlds, in hindsight "
+        "(--ceiling; an analysis, never a method)"
+    )
+    return [(title, ["what", "success", ""], rows)]
+
+
 def paired_rows(result) -> list:
     """The report's paired differences (``stats.default_pairs``), as ``PairedDifference``."""
     pairs = (paired_difference(result.records, a, b) for a, b in default_pairs(result.methods))
@@ -284,6 +352,12 @@ def sections(result) -> list[tuple[str, list[str], list[list[str]]]]:
             calib_header,
             _calibration_table(result),
         ),
+        (
+            "Reliability: the cells by predicted success (deciles) and their trials",
+            ["method", "predicted", "cells", "mean predicted", "realised [95 % CI]"],
+            _reliability_table(result),
+        ),
+        *_ceiling_section(result),
         ("Success rate per direction (%, [Wilson 95 %])", ["method", *dgroups], by_dir),
         (
             f"Successful trials out of {result.config.trials} (Table VI style; '-': no "
