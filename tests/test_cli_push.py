@@ -115,6 +115,28 @@ def test_open_loop_push_is_the_papers_single_push(box_path, tmp_path, capsys):
     assert json.loads((out / "config.json").read_text())["closed_loop"] is False
 
 
+def test_push_with_the_probability_ranking_rescores_the_nominal_best(box_path, tmp_path, capsys):
+    out = tmp_path / "prob"
+    args = ["push", str(box_path), "--method", "dexnoma-prob", "--n", "8", "--direction", "1,0"]
+    assert main([*args, "--open-loop", "--json", "--out", str(out)]) == 0
+    s = _summary(capsys)
+    robust = s["robust"]
+    assert robust["worlds"] == 16 and 1 <= len(robust["shortlist"]) <= min(8, s["num_feasible"])
+    assert robust["rollouts"] == 16 * len(robust["shortlist"])
+    assert s["chosen"] in robust["shortlist"] and robust["chosen"]["n"] == 16
+    # the chosen plan has the best score of the shortlist: its bound less its topples
+    from dexnoma.ranking.robust import ProbRankConfig, wilson_lower
+
+    z = ProbRankConfig().z
+    scores = [
+        wilson_lower(k, 16, z) - 0.5 * t / 16
+        for k, t in zip(robust["shortlist_successes"], robust["shortlist_topples"], strict=True)
+    ]
+    assert robust["chosen"]["score"] == pytest.approx(max(scores), abs=1e-4)
+    ranker = json.loads((out / "config.json").read_text())["ranker"]
+    assert ranker["prob"]["top_k"] == 8 and ranker["prior"]["physics"]["mass"] == [0.5, 2.0]
+
+
 @pytest.mark.parametrize(
     "extra, message",
     [

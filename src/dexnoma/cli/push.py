@@ -46,7 +46,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--method",
         default="dexnoma",
-        help="dexnoma (default), noranking, fixed, nn, grasp or grasp-model",
+        help="dexnoma (default), dexnoma-prob (Eq. 3's best re-scored by the bound on "
+        "P(success) over 16 sampled worlds), noranking, fixed, nn, grasp or grasp-model",
     )
     p.add_argument("--n", type=int, default=200, help="candidate poses to sample (default 200)")
     p.add_argument("--model", default=None, help="run folder or model file (default: shipped)")
@@ -174,6 +175,13 @@ def run(args) -> int:
     )
     source = PoseSource(str(args.mesh), args.scale, "allegro", tuple(ctx.hand().joint_names))
     job = PushJob(seen, seen_parts, config, placement)
+    if method.prob:  # Eq. 3's best re-scored over the ranker's own sampled worlds
+        from dexnoma.eval.config import hash_seed
+        from dexnoma.planning.robust_rank import RankPrior, WorldRanker
+        from dexnoma.ranking.robust import ProbRankConfig
+
+        job.ranker = WorldRanker(seen, seen_parts, config, ProbRankConfig(), RankPrior(),
+                                 seed=hash_seed("push-rank", args.seed))  # fmt: skip
     doc = {
         "version": __version__,
         "versions": versions(),
@@ -191,6 +199,7 @@ def run(args) -> int:
         "job": config.to_dict(),
         "closed_loop": closed,
         "reality": gap.to_dict(),
+        "ranker": None if job.ranker is None else job.ranker.to_dict(),
     }
     actual, world = placement, job
     if gap.enabled:

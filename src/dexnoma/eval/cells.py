@@ -58,10 +58,6 @@ from dexnoma.eval.config import (
 from dexnoma.sim.reality import standing_draw
 
 
-def _rounded(stats: dict) -> dict:
-    return {k: round(v, 4) if isinstance(v, float) else v for k, v in stats.items()}
-
-
 @dataclass
 class SharedResources:
     """What every object's MethodContext shares: the models, the hand, the nn index."""
@@ -206,27 +202,22 @@ class ObjectRun:
         return self._cached(("rollout-worlds", method.candidates, d), run_worlds)
 
     def _stage_two(self, method, d: int, plans, scores: np.ndarray):
-        """``dexnoma-prob``'s second stage: the shortlist (the ``top_k`` best by the nominal
-        Eq. 3 score) and its roll-outs in the ``prob.worlds`` sampled worlds (one list per
-        world, in shortlist order), and their seconds."""
-        from dexnoma.ranking.robust import shortlist
+        """``dexnoma-prob``'s second stage (``ranking.robust.robust_choice``) in the
+        ``prob.worlds`` sampled worlds of this direction, and its seconds."""
+        from dexnoma.ranking.robust import robust_choice
         from dexnoma.sim.reality import perturbed_scene
 
         prob = self.config.prob
 
         def run():
-            feasible = np.array([p.feasible for p in plans], dtype=bool)
-            top = shortlist(scores, feasible, prob.top_k)
             scenes = self._rank_world_scenes()
-            worlds = rank_worlds(self.config, self.entry.object_id, d, prob.worlds)
-            sub = [plans[i] for i in top]
-            runs = [
-                self.job.rollouts(
-                    sub, w.placement, scene=perturbed_scene(scenes[k % len(scenes)], w.physics)
+            worlds = [
+                (perturbed_scene(scenes[k % len(scenes)], w.physics), w.placement)
+                for k, w in enumerate(
+                    rank_worlds(self.config, self.entry.object_id, d, prob.worlds)
                 )
-                for k, w in enumerate(worlds)
             ]
-            return top, runs
+            return robust_choice(self.job, plans, scores, worlds, prob)
 
         return self._cached(("rollout-prob", method.candidates, d), run)
 
@@ -359,26 +350,11 @@ class ObjectRun:
         """The two-stage choice (``ranking/robust.py``): the chosen plan (or ``None``), its
         roll-outs as one list per world over all plans (for ``predicted``), the record's
         ``robust`` entry and the second stage's seconds."""
-        from dexnoma.ranking.robust import choose_robust, world_stats
-
-        prob = self.config.prob
-        (top, runs), seconds = self._stage_two(method, d, plans, scores)
-        stats = world_stats(runs, top, prob.z, prob.topple_weight)
-        chosen = choose_robust(stats, scores)
+        (chosen, entry, runs, top), seconds = self._stage_two(method, d, plans, scores)
         full = [[None] * len(plans) for _ in runs]
         for w, world in enumerate(runs):
             for j, i in enumerate(top):
                 full[w][i] = world[j]
-        entry = {
-            "shortlist": top,
-            "worlds": prob.worlds,
-            "rollouts": sum(r is not None for world in runs for r in world),
-            "stopped_early": sum(bool(r.stopped_early) for w in runs for r in w if r is not None),
-            "chosen": None if chosen is None else _rounded(stats[chosen]),
-            "shortlist_successes": [stats[i]["successes"] for i in top],
-            "shortlist_topples": [round(stats[i]["p_topple"] * stats[i]["n"]) for i in top],
-            "nominal_best": None if not top else _rounded(stats[top[0]]),
-        }
         return chosen, full, entry, seconds
 
     def _predicted(self, method, d: int, plans, chosen: int, rolls) -> dict | None:

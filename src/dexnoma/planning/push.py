@@ -14,6 +14,10 @@
 3. Execute the chosen plan on ``actual`` (the object's true placement; default the
    nominal one the plans were made for) and judge it by the paper's criteria.
 
+With a ``ranker`` (``planning/robust_rank.py``, ``dexnoma push --method dexnoma-prob``)
+Eq. 3's best ``k`` are re-simulated in the ranker's K worlds and the highest lower bound
+of the probability of success wins (``ranking/robust.py``).
+
 How a plan is run is an ``Executor`` (``open_loop``, the paper's replay, by default);
 ``dexnoma.control`` passes the feedback push to ``rollouts``, ``decide`` and
 ``execute_chosen`` instead.
@@ -95,6 +99,7 @@ class PushOutcome:
     trajectory: JointTrajectory | None
     execution: ExecutionResult | None
     timings: dict[str, float]
+    robust: dict | None = None  # the two-stage ranking's second stage (``ranker``)
 
     @property
     def feasible(self) -> np.ndarray:
@@ -121,6 +126,7 @@ class PushOutcome:
             "rotation_deg": None if ex is None else round(ex.rotation_deg, 2),
             "collision": None if ex is None else ex.collision,
             "seconds": {k: round(v, 3) for k, v in self.timings.items()},
+            **({"robust": self.robust} if self.robust is not None else {}),
         }
 
 
@@ -149,6 +155,7 @@ class PushJob:
             self.config.scene,
         )
         self.scene = self.planner.scene
+        self.ranker = None  # a second ranking stage (planning/robust_rank.py), or None
 
     def set_config(self, config: PushJobConfig) -> None:
         """Use ``config`` from now on (same arm and scene; e.g. another push distance)."""
@@ -279,12 +286,15 @@ class PushJob:
         terms: list[dict | None] = [None] * len(plans)
         scores = np.full(len(plans), np.nan)
         t0 = time.perf_counter()
+        robust = None
         if cfg.rank_mode == "eq3":
             rolls = self.rollouts(plans, placement, executor=executor)
             terms, scores = self.score(plans, [rolls], u)
         chosen = self.choose(plans, scores)
+        if cfg.rank_mode == "eq3" and self.ranker is not None:
+            chosen, robust = self.ranker.choose(self, plans, scores, placement, executor)
         timings["rank"] = time.perf_counter() - t0
-        return PushOutcome(plans, terms, scores, chosen, None, None, timings)
+        return PushOutcome(plans, terms, scores, chosen, None, None, timings, robust)
 
     def execute_chosen(
         self,

@@ -3,7 +3,8 @@
     cfg = ProbRankConfig()                                # k = 8 plans, K = 16 worlds
     top = shortlist(nominal_scores, feasible, cfg.top_k)  # stage 1: Eq. 3 of one roll-out
     stats = world_stats(runs_per_world, top)              # stage 2: K roll-outs of each
-    best = choose_robust(stats, nominal_scores, cfg)      # the highest bound wins
+    best = choose_robust(stats, nominal_scores)           # the highest bound wins
+    best, entry = robust_choice(job, plans, scores, worlds, cfg)   # all three, one call
 
 Stage 1 is the nominal ranking: one roll-out of every feasible plan, scored by Eq. 3.
 Stage 2 re-simulates the ``top_k`` best of them in K worlds drawn from the ranker's prior
@@ -117,3 +118,46 @@ def choose_robust(stats: dict, nominal_scores: np.ndarray) -> int | None:
     if not stats:
         return None
     return min(stats, key=lambda i: (-stats[i]["score"], float(nominal_scores[i]), i))
+
+
+def stage_two(job, plans: list, scores: np.ndarray, worlds: list, config: ProbRankConfig,
+              executor=None) -> tuple[list[int], list[list]]:  # fmt: skip
+    """The shortlist of ``plans`` by their nominal ``scores (N,)`` and its roll-outs by
+    ``job`` (a ``PushJob``) in ``worlds`` ``[(scene, placement)]``: one list per world, in
+    shortlist order (``executor``: how a plan runs, default open loop)."""
+    feasible = np.array([p.feasible for p in plans], dtype=bool)
+    top = shortlist(scores, feasible, config.top_k)
+    sub = [plans[i] for i in top]
+    runs = [job.rollouts(sub, pl, scene=scene, executor=executor) for scene, pl in worlds]
+    return top, runs
+
+
+def robust_entry(top: list[int], runs: list[list], stats: dict, chosen: int | None,
+                 config: ProbRankConfig) -> dict:  # fmt: skip
+    """What a record or a summary keeps of the second stage (JSON-able)."""
+
+    def rounded(x: dict) -> dict:
+        return {k: round(v, 4) if isinstance(v, float) else v for k, v in x.items()}
+
+    return {
+        "shortlist": top,
+        "worlds": config.worlds,
+        "rollouts": sum(r is not None for world in runs for r in world),
+        "stopped_early": sum(bool(r.stopped_early) for w in runs for r in w if r is not None),
+        "chosen": None if chosen is None else rounded(stats[chosen]),
+        "shortlist_successes": [stats[i]["successes"] for i in top if i in stats],
+        "shortlist_topples": [
+            round(stats[i]["p_topple"] * stats[i]["n"]) for i in top if i in stats
+        ],
+        "nominal_best": None if not top or top[0] not in stats else rounded(stats[top[0]]),
+    }
+
+
+def robust_choice(job, plans: list, scores: np.ndarray, worlds: list, config: ProbRankConfig,
+                  executor=None) -> tuple[int | None, dict, list[list], list[int]]:  # fmt: skip
+    """Both stages' choice: the plan chosen, its ``robust_entry``, the roll-outs (one list
+    per world, shortlist order) and the shortlist."""
+    top, runs = stage_two(job, plans, scores, worlds, config, executor)
+    stats = world_stats(runs, top, config.z, config.topple_weight)
+    chosen = choose_robust(stats, scores)
+    return chosen, robust_entry(top, runs, stats, chosen, config), runs, top
