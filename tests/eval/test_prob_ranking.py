@@ -180,3 +180,17 @@ def test_reliability_bins_cells_by_their_prediction():
     assert [b["cells"] for b in bins] == [1, 2, 2]
     assert bins[1]["predicted"] == pytest.approx(0.525) and bins[1]["rate"] == pytest.approx(0.5)
     assert bins[2]["rate"] == pytest.approx(0.9) and bins[2]["trials"] == 10
+
+
+def test_the_closed_loop_row_ranks_closed_roll_outs_and_runs_episodes(prob_cell):
+    run, u_world, _, _ = prob_cell
+    closed = run.cell(0, u_world, "dexnoma-closed")
+    both = run.cell(0, u_world, "dexnoma-prob-closed")
+    assert both["plans_digest"] == closed["plans_digest"]
+    assert both["robust"]["shortlist"][0] == closed["chosen"]  # the closed nominal best
+    assert both["robust"]["rollouts"] == 3 * len(both["robust"]["shortlist"])
+    assert all(t["num_pushes"] >= 1 for t in both["trials"])
+    from dexnoma.baselines.methods import get_method
+
+    key = ("rollout-prob-closed", get_method("dexnoma-prob-closed").candidates, 0)
+    assert key in run._cache  # its own roll-outs: the feedback push, not the open loop's

@@ -18,7 +18,8 @@
 - ``noranking``: the same samples, a random feasible one (the "w/o ranking" ablation);
 - ``dexnoma-closed``, ``noranking-closed``: the same samples and choice rule, but ranked
   (``dexnoma-closed``) and executed closed loop: the feedback push with the tracker and
-  recovery pushes (``control/feedback.py``, ``control/episode.py``);
+  recovery pushes (``control/feedback.py``, ``control/episode.py``); ``dexnoma-prob-closed``:
+  ``dexnoma-prob``'s two stages on closed-loop roll-outs, then the same episodes;
 - ``fixed``: the flat "spatula" pose behind the object (one candidate);
 - ``nn``: the successful poses of the training unit with the closest BPS, a random
   feasible one (``baselines/nearest.py``; needs a dataset: ``nearest.attach_dataset``);
@@ -213,6 +214,15 @@ METHODS: dict[str, Method] = {
         "eq3",
         "diffusion samples, Eq. 3 ranking of closed-loop roll-outs, feedback push and recovery",
         closed=True,
+    ),
+    "dexnoma-prob-closed": Method(
+        "dexnoma-prob-closed",
+        model_candidates,
+        "eq3",
+        "diffusion samples, the two-stage P(success) ranking of closed-loop roll-outs, "
+        "feedback push and recovery",
+        closed=True,
+        prob=True,
     ),
     "noranking-closed": Method(
         "noranking-closed",

@@ -203,7 +203,8 @@ class ObjectRun:
 
     def _stage_two(self, method, d: int, plans, scores: np.ndarray):
         """``dexnoma-prob``'s second stage (``ranking.robust.robust_choice``) in the
-        ``prob.worlds`` sampled worlds of this direction, and its seconds."""
+        ``prob.worlds`` sampled worlds of this direction (``dexnoma-prob-closed``: closed-
+        loop roll-outs, as its first stage's), and its seconds."""
         from dexnoma.ranking.robust import robust_choice
         from dexnoma.sim.reality import perturbed_scene
 
@@ -217,9 +218,11 @@ class ObjectRun:
                     rank_worlds(self.config, self.entry.object_id, d, prob.worlds)
                 )
             ]
-            return robust_choice(self.job, plans, scores, worlds, prob)
+            executor = self._ranking(d) if method.closed else None  # closed: the feedback push
+            return robust_choice(self.job, plans, scores, worlds, prob, executor)
 
-        return self._cached(("rollout-prob", method.candidates, d), run)
+        kind = "rollout-prob-closed" if method.closed else "rollout-prob"
+        return self._cached((kind, method.candidates, d), run)
 
     def _trial_scenes(self, d: int, worlds: list):
         from dexnoma.sim.reality import perturbed_scene

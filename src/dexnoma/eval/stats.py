@@ -192,6 +192,10 @@ def default_pairs(methods: list[str]) -> list[tuple[str, str]]:
     for a in ("dexnoma", "noranking"):  # what closing the loop is worth, per row
         if f"{a}-closed" in have and a in have:
             pairs.append((f"{a}-closed", a))
+    if "dexnoma-prob-closed" in have and "dexnoma-closed" in have:
+        pairs.append(("dexnoma-prob-closed", "dexnoma-closed"))  # the bound, in closed loop
+    if "dexnoma-prob-closed" in have and "dexnoma-prob" in have:
+        pairs.append(("dexnoma-prob-closed", "dexnoma-prob"))
     if "dexnoma-closed" in have and "noranking-closed" in have:
         pairs.append(("dexnoma-closed", "noranking-closed"))  # the ranking, in closed loop
     return pairs
