@@ -124,6 +124,7 @@ def test_push_with_the_probability_ranking_rescores_the_nominal_best(box_path, t
     assert robust["worlds"] == 16 and 1 <= len(robust["shortlist"]) <= min(8, s["num_feasible"])
     assert robust["rollouts"] == 16 * len(robust["shortlist"])
     assert s["chosen"] in robust["shortlist"] and robust["chosen"]["n"] == 16
+    assert robust["heldout"]["n"] == 8  # the prediction's own worlds
     # the chosen plan has the best score of the shortlist: its bound less its topples
     from dexnoma.ranking.robust import ProbRankConfig, wilson_lower
 

@@ -96,7 +96,7 @@ def prob_cell(menagerie_root, tmp_path_factory):
 
     config = ProtocolConfig(
         methods=("dexnoma", "dexnoma-prob"), directions=1, trials=2, n=8, frames=False,
-        metrics=False, prob=ProbRankConfig(top_k=100, worlds=3),
+        metrics=False, prob=ProbRankConfig(top_k=100, worlds=3, predict_worlds=2),
     )  # fmt: skip
     out = tmp_path_factory.mktemp("prob")
     (entry,) = list_objects("procedural:1:7", out, seed=0)
@@ -122,8 +122,9 @@ def test_two_stages_equal_the_full_k_world_ranking_when_k_covers_every_plan(prob
     robust = prob["robust"]
     assert len(robust["shortlist"]) == prob["num_feasible"] and robust["worlds"] == 3
     assert robust["rollouts"] == 3 * prob["num_feasible"]
-    assert prob["predicted"]["rollouts"] == 3
-    assert prob["predicted"]["p_success"] == pytest.approx(robust["chosen"]["p_success"])
+    # the prediction reads two further worlds, in which only the chosen plan ran
+    assert prob["predicted"]["rollouts"] == 2 and robust["heldout"]["n"] == 2
+    assert prob["predicted"]["p_success"] == pytest.approx(robust["heldout"]["p_success"])
     assert prob["seconds"]["rank"] > nominal["seconds"]["rank"]  # charged both stages
 
     method, u = get_method("dexnoma-prob"), table_direction(u_world)
@@ -142,6 +143,16 @@ def test_two_stages_equal_the_full_k_world_ranking_when_k_covers_every_plan(prob
     assert len(stats) == prob["num_feasible"]
     assert choose_robust(stats, scores) == prob["chosen"]
     assert stats[prob["chosen"]]["successes"] == robust["chosen"]["successes"]
+    # the held-out worlds follow the choosing ones on the same stream
+    heldout = rank_worlds(run.config, run.entry.object_id, 0, 5)[3:]
+    again = [
+        run.job.rollouts(
+            [plans[prob["chosen"]]], w.placement,
+            scene=perturbed_scene(scenes[(3 + k) % len(scenes)], w.physics),
+        )[0]
+        for k, w in enumerate(heldout)
+    ]  # fmt: skip
+    assert sum(r.success for r in again) == robust["heldout"]["successes"]
     # a shortlist of one is the nominal ranking's choice
     assert robust["shortlist"][0] == nominal["chosen"]
 

@@ -37,24 +37,13 @@ ROBUST_FRACTION = 0.8  # a candidate "survives the gap" in >= 4 of 5 worlds
 def hindsight_cell(run, d: int, u_world: np.ndarray) -> dict:
     """One cell's hindsight record: ``successes[i]`` of feasible candidate ``i`` (``None``
     for infeasible ones) over the cell's trial worlds, in ``run`` (an ``ObjectRun``)."""
-    from dataclasses import replace
-
-    from dexnoma.baselines.methods import get_method
-    from dexnoma.eval.config import cell_seed, trial_placements, trial_worlds
+    from dexnoma.eval.config import trial_placements, trial_worlds
     from dexnoma.planning.plan import plans_digest
-    from dexnoma.planning.world import table_direction
-    from dexnoma.ranking.score import rank_config
     from dexnoma.sim.reality import standing_draw
 
     cfg, oid = run.config, run.entry.object_id
-    method = get_method("dexnoma")
     t0 = time.perf_counter()
-    seed = cell_seed(cfg.seed, oid, d)
-    u = table_direction(u_world)
-    candidates, _ = run._sample(method, d, run.nominal.direction_to_object(u_world), seed)
-    score = rank_config(method.score or cfg.rank, run.base.rank)
-    run.job.set_config(replace(run.base, rank_mode=method.rank_mode, seed=seed, rank=score))
-    plans, _ = run._plans(method, d, candidates, u)
+    _, plans, _ = run.source_plans("dexnoma", d, u_world)
     placements = trial_placements(cfg, oid, d)
     worlds = [
         w if w is None else standing_draw(run.true_scene, w) for w in trial_worlds(cfg, oid, d)

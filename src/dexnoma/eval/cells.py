@@ -212,17 +212,33 @@ class ObjectRun:
 
         def run():
             scenes = self._rank_world_scenes()
+            count = prob.worlds + prob.predict_worlds  # the first K choose, the rest predict
             worlds = [
                 (perturbed_scene(scenes[k % len(scenes)], w.physics), w.placement)
-                for k, w in enumerate(
-                    rank_worlds(self.config, self.entry.object_id, d, prob.worlds)
-                )
+                for k, w in enumerate(rank_worlds(self.config, self.entry.object_id, d, count))
             ]
             executor = self._ranking(d) if method.closed else None  # closed: the feedback push
-            return robust_choice(self.job, plans, scores, worlds, prob, executor)
+            choosing, heldout = worlds[: prob.worlds], worlds[prob.worlds :]
+            return robust_choice(self.job, plans, scores, choosing, prob, executor, heldout)
 
         kind = "rollout-prob-closed" if method.closed else "rollout-prob"
         return self._cached((kind, method.candidates, d), run)
+
+    def source_plans(self, name: str, d: int, u_world: np.ndarray):
+        """``(candidates, plans, u)`` of method ``name``'s pose source in cell ``d``,
+        sampled and planned exactly as its row does (cached: shared with the rows)."""
+        from dexnoma.baselines.methods import get_method
+        from dexnoma.planning.world import table_direction
+        from dexnoma.ranking.score import rank_config
+
+        method, cfg = get_method(name), self.config
+        seed = cell_seed(cfg.seed, self.entry.object_id, d)
+        u = table_direction(u_world)
+        candidates, _ = self._sample(method, d, self.nominal.direction_to_object(u_world), seed)
+        score = rank_config(method.score or cfg.rank, self.base.rank)
+        self.job.set_config(replace(self.base, rank_mode=method.rank_mode, seed=seed, rank=score))
+        plans, _ = self._plans(method, d, candidates, u)
+        return candidates, plans, u
 
     def _trial_scenes(self, d: int, worlds: list):
         from dexnoma.sim.reality import perturbed_scene
@@ -350,14 +366,14 @@ class ObjectRun:
         return record
 
     def _robust_choice(self, method, d: int, plans, scores: np.ndarray):
-        """The two-stage choice (``ranking/robust.py``): the chosen plan (or ``None``), its
-        roll-outs as one list per world over all plans (for ``predicted``), the record's
-        ``robust`` entry and the second stage's seconds."""
-        (chosen, entry, runs, top), seconds = self._stage_two(method, d, plans, scores)
-        full = [[None] * len(plans) for _ in runs]
-        for w, world in enumerate(runs):
-            for j, i in enumerate(top):
-                full[w][i] = world[j]
+        """The two-stage choice (``ranking/robust.py``): the chosen plan (or ``None``), the
+        roll-outs its prediction reads as one list per world over all plans (for
+        ``predicted``: the held-out worlds), the record's ``robust`` entry and the second
+        stage's seconds."""
+        (chosen, entry, predicting), seconds = self._stage_two(method, d, plans, scores)
+        full = [[None] * len(plans) for _ in predicting]
+        for w, r in enumerate(predicting):
+            full[w][chosen] = r
         return chosen, full, entry, seconds
 
     def _predicted(self, method, d: int, plans, chosen: int, rolls) -> dict | None:

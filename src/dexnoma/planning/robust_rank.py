@@ -50,8 +50,8 @@ class WorldRanker:
         self.config, self.prior = config, prior
         rng = np.random.default_rng([seed, 29])
         self.scales = [tuple(rng.uniform(*prior.scale, 3)) for _ in range(prior.scenes)]
-        self.draws = []
-        for _ in range(config.worlds):
+        self.draws = []  # the first K choose, the rest predict
+        for _ in range(config.worlds + config.predict_worlds):
             physics = draw_physics(prior.physics, rng)
             nx, ny, nyaw = rng.uniform(-1.0, 1.0, 3)
             offset = (prior.noise_xy * nx, prior.noise_xy * ny, prior.noise_yaw_deg * nyaw)
@@ -73,7 +73,8 @@ class WorldRanker:
         return self._scenes
 
     def worlds(self, placement: ObjectPlacement) -> list[tuple]:
-        """The K worlds ``[(scene, placement)]`` around ``placement``."""
+        """The K choosing then the ``predict_worlds`` predicting worlds ``[(scene,
+        placement)]`` around ``placement``."""
         from dexnoma.sim.reality import perturbed_scene
 
         scenes = self._scaled_scenes()
@@ -88,8 +89,10 @@ class WorldRanker:
     def choose(self, job, plans, scores: np.ndarray, placement: ObjectPlacement,
                executor=None) -> tuple[int | None, dict]:  # fmt: skip
         """The plan both stages choose and the second stage's summary (``robust_entry``)."""
-        chosen, entry, _, _ = robust_choice(
-            job, plans, scores, self.worlds(placement), self.config, executor
+        worlds = self.worlds(placement)
+        k = self.config.worlds
+        chosen, entry, _ = robust_choice(
+            job, plans, scores, worlds[:k], self.config, executor, worlds[k:]
         )
         return chosen, entry
 

@@ -4,7 +4,7 @@
     top = shortlist(nominal_scores, feasible, cfg.top_k)  # stage 1: Eq. 3 of one roll-out
     stats = world_stats(runs_per_world, top)              # stage 2: K roll-outs of each
     best = choose_robust(stats, nominal_scores)           # the highest bound wins
-    best, entry = robust_choice(job, plans, scores, worlds, cfg)   # all three, one call
+    best, entry, _ = robust_choice(job, plans, scores, worlds, cfg, heldout=more)  # one call
 
 Stage 1 is the nominal ranking: one roll-out of every feasible plan, scored by Eq. 3.
 Stage 2 re-simulates the ``top_k`` best of them in K worlds drawn from the ranker's prior
@@ -13,8 +13,10 @@ as soon as it has failed, ``ExecuteConfig.stop_early``). A plan's score is the o
 Wilson lower bound of its success probability over the K worlds at ``confidence``, less
 ``topple_weight`` times its topple frequency (a topple ends what a closed loop could still
 recover); the highest score wins, ties broken by the nominal Eq. 3 score. Its prediction
-is the plain fraction of successful worlds. With ``top_k`` covering every feasible plan
-the two stages are the full K-world ranking.
+is the fraction of successes in ``predict_worlds`` further worlds of the same prior, in
+which only the chosen plan is rolled out (the choosing worlds' own fraction is biased up:
+the best of k noisy estimates). With ``top_k`` covering every feasible plan the two
+stages are the full K-world ranking.
 """
 
 from __future__ import annotations
@@ -30,12 +32,15 @@ from dexnoma.errors import ConfigError
 @dataclass(frozen=True)
 class ProbRankConfig:
     """``top_k`` plans re-scored over ``worlds`` sampled worlds; the Wilson bound's one-sided
-    ``confidence``; ``topple_weight``: what a topple costs beyond being a failure."""
+    ``confidence``; ``topple_weight``: what a topple costs beyond being a failure;
+    ``predict_worlds``: further worlds, never used to choose, in which only the chosen plan
+    is rolled out for its prediction (0: predict from the choosing worlds)."""
 
     top_k: int = 8
     worlds: int = 16
     confidence: float = 0.9
     topple_weight: float = 0.5
+    predict_worlds: int = 8
 
     def validate(self) -> None:
         for name in ("top_k", "worlds"):
@@ -44,6 +49,9 @@ class ProbRankConfig:
                 raise ConfigError(f"--prob-{name.replace('_', '-')} must be an integer >= 1")
         if not 0.5 <= self.confidence < 1.0:
             raise ConfigError(f"ranking confidence must be in [0.5, 1), got {self.confidence}")
+        if isinstance(self.predict_worlds, bool) or not isinstance(self.predict_worlds, int) \
+                or self.predict_worlds < 0:  # fmt: skip
+            raise ConfigError("ranking predict_worlds must be an integer >= 0")
         if self.topple_weight < 0:
             raise ConfigError("ranking topple_weight must be >= 0")
 
@@ -154,10 +162,23 @@ def robust_entry(top: list[int], runs: list[list], stats: dict, chosen: int | No
 
 
 def robust_choice(job, plans: list, scores: np.ndarray, worlds: list, config: ProbRankConfig,
-                  executor=None) -> tuple[int | None, dict, list[list], list[int]]:  # fmt: skip
-    """Both stages' choice: the plan chosen, its ``robust_entry``, the roll-outs (one list
-    per world, shortlist order) and the shortlist."""
+                  executor=None, heldout: list | None = None):  # fmt: skip
+    """Both stages' choice: ``(chosen, entry, predicting)``: the plan chosen (or ``None``),
+    its ``robust_entry`` and the roll-outs its prediction reads, one per world. With
+    ``heldout`` worlds ``[(scene, placement)]`` (never used to choose) the chosen plan is
+    rolled out in them, and the entry's ``heldout`` gives their successes: an estimate
+    free of the winner's curse; otherwise the prediction reads the choosing worlds."""
     top, runs = stage_two(job, plans, scores, worlds, config, executor)
     stats = world_stats(runs, top, config.z, config.topple_weight)
     chosen = choose_robust(stats, scores)
-    return chosen, robust_entry(top, runs, stats, chosen, config), runs, top
+    entry = robust_entry(top, runs, stats, chosen, config)
+    if chosen is None:
+        return None, entry, []
+    if not heldout:
+        j = top.index(chosen)
+        return chosen, entry, [w[j] for w in runs]
+    plan = [plans[chosen]]
+    again = [job.rollouts(plan, pl, scene=scene, executor=executor)[0] for scene, pl in heldout]
+    s = sum(bool(r.success) for r in again)
+    entry["heldout"] = {"n": len(again), "successes": s, "p_success": round(s / len(again), 4)}
+    return chosen, entry, again
