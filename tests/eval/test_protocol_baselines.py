@@ -51,8 +51,11 @@ def store(tmp_path_factory):
 def test_registry_has_the_methods_and_ranking_rows():
     assert set(METHODS) == {
         "dexnoma", "dexnoma-eq3", "dexnoma-robust", "dexnoma-raw", "noranking", "fixed", "nn",
-        "grasp", "grasp-model", "dexnoma-closed", "noranking-closed",
+        "grasp", "grasp-model", "dexnoma-closed", "noranking-closed", "dexnoma-prob",
+        "dexnoma-prob-closed",
     }  # fmt: skip
+    assert get_method("dexnoma-prob").prob and not get_method("dexnoma-prob").closed
+    assert get_method("dexnoma-prob-closed").prob and get_method("dexnoma-prob-closed").closed
     assert get_method("dexnoma-closed").closed and not get_method("dexnoma").closed
     assert get_method("noranking-closed").rank_mode == "random"
     assert get_method("nn").rank_mode == "random" and get_method("grasp").rank_mode == "first"
@@ -60,7 +63,8 @@ def test_registry_has_the_methods_and_ranking_rows():
     assert get_method("dexnoma-eq3").score == "eq3" and get_method("dexnoma").score is None
     assert get_method("dexnoma-robust").worlds and not get_method("dexnoma").worlds
     same = {get_method(m).candidates
-            for m in ("dexnoma", "dexnoma-eq3", "dexnoma-robust", "dexnoma-closed")}  # fmt: skip
+            for m in ("dexnoma", "dexnoma-eq3", "dexnoma-robust", "dexnoma-closed",
+                      "dexnoma-prob", "dexnoma-prob-closed")}  # fmt: skip
     assert same == {get_method("noranking").candidates}  # shared samples: paired rows
     assert get_method("dexnoma-raw").candidates not in same  # the samples before clearance
 

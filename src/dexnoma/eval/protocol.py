@@ -170,6 +170,9 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
                 old["grasp_model"] = new.get("grasp_model")
             for key in ("loop", "max_pushes", "prob"):  # before those rows: none to differ
                 old.setdefault(key, new[key])
+            # a prediction's worlds change no choice: earlier rows predicted in sample
+            if isinstance(old.get("prob"), dict):
+                old["prob"].setdefault("predict_worlds", new["prob"]["predict_worlds"])
             # before the rankers had their own prior, they drew from the default gap's
             old.setdefault("prior", json.loads(json.dumps(asdict(PhysicsGap()))))
         if old is not None and old["trial_rules"] != new["trial_rules"]:
