@@ -83,6 +83,15 @@ def register(subparsers: Any) -> None:
     k.add_argument("--max-units", type=int, default=None, help="pack at most N units")
     k.add_argument("--json", action="store_true")
     k.set_defaults(func=_pack)
+    r = sub.add_parser("relabel", help="robust labels (p_success over M worlds) for packs")
+    r.add_argument("packs", metavar="PACKS", help="the dataset's packs folder")
+    r.add_argument("--out", required=True, metavar="DIR", help="labels folder (re-run to resume)")
+    r.add_argument("--worlds", type=int, default=8, help="worlds per pose (8)")
+    r.add_argument("--worlds-seed", type=int, default=0, help="seed of the worlds (0)")
+    r.add_argument("--max-units", type=int, default=None, help="label at most N new units")
+    r.add_argument("--workers", type=int, default=1, help="simulation threads (1)")
+    r.add_argument("--json", action="store_true")
+    r.set_defaults(func=_relabel)
     u = sub.add_parser("unpack", help="a dataset (config.json, data.zarr) from packs")
     u.add_argument("packs", metavar="PACKS")
     u.add_argument("--out", required=True, metavar="DATASET", help="dataset folder")
@@ -194,6 +203,29 @@ def _pack(args) -> int:
         f"{len(new)} new pack(s); {args.into} holds {totals['units']} units, "
         f"{totals['successful_poses']} successful poses, {totals['bytes'] / 1e6:.1f} MB",
     )
+
+
+def _relabel(args) -> int:
+    from dexnoma.data.relabel import relabel
+    from dexnoma.errors import ConfigError
+    from dexnoma.sim.robust_labels import WorldsConfig
+
+    if args.max_units is not None and args.max_units < 1:
+        raise ConfigError(f"--max-units {args.max_units}: use 1 or more")
+
+    def progress(totals: dict, seconds: float) -> None:
+        sys.stderr.write(f"relabel: {totals['units']} units, {totals['poses']} poses "
+                         f"({seconds:.0f} s)\n")  # fmt: skip
+
+    worlds = WorldsConfig(worlds=args.worlds, seed=args.worlds_seed)
+    summary = relabel(args.packs, args.out, worlds, max_units=args.max_units,
+                      workers=args.workers, progress=progress)  # fmt: skip
+    text = (
+        f"{summary['new_units']} new units; {args.out} holds {summary['units']} units, "
+        f"{summary['poses']} poses ({summary['robust']} succeed in at least half the worlds); "
+        f"{summary['remaining_units']} units to go"
+    )
+    return _emit(args, summary, text)
 
 
 def _unpack(args) -> int:
