@@ -1,0 +1,72 @@
+"""What ``dexnoma-prob``'s ranking costs against today's, side by side in one process: per
+cell, the nominal ranking (one roll-out of every feasible plan, the ``dexnoma`` row's
+ranking) and the second stage (the top k in K worlds, plus the held-out prediction).
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_prob_rank.py --objects DIR --limit 3
+
+Prints per cell the feasible plans, both stages' seconds and roll-outs, and the ratio of
+the two-stage ranking to the nominal one (the issue's goal: at most 2×).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--objects", required=True)
+    p.add_argument("--limit", type=int, default=3, help="first N objects")
+    p.add_argument("--directions", type=int, default=1)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--workdir", default="/tmp/dexnoma-bench-prob")
+    args = p.parse_args(argv)
+
+    from conditions import conditions
+
+    from dexnoma.data.units import list_objects
+    from dexnoma.eval.cells import ObjectRun, SharedResources
+    from dexnoma.eval.config import ProtocolConfig, direction_vectors, rank_worlds
+    from dexnoma.eval.protocol import _preflight
+    from dexnoma.ranking.robust import robust_choice
+    from dexnoma.sim.reality import perturbed_scene
+
+    config = ProtocolConfig(methods=("dexnoma",), frames=False, metrics=False,
+                            workers=args.workers)  # fmt: skip
+    prob = config.prob
+    shared = SharedResources()
+    _preflight(config, shared)
+    t_one = t_two = 0.0
+    for entry in list_objects(args.objects, args.workdir)[: args.limit]:
+        run = ObjectRun(entry, config, shared, config.methods, args.workdir)
+        scenes = run._rank_world_scenes()  # compiled once per object, not per cell
+        for d, u_world in enumerate(direction_vectors(3)[: args.directions]):
+            _, plans, u = run.source_plans("dexnoma", d, u_world)
+            t0 = time.perf_counter()
+            rolls = run.job.rollouts(plans, run.nominal)
+            _, scores = run.job.score(plans, [rolls], u)
+            t1 = time.perf_counter()
+            count = prob.worlds + prob.predict_worlds
+            worlds = [
+                (perturbed_scene(scenes[k % len(scenes)], w.physics), w.placement)
+                for k, w in enumerate(rank_worlds(config, entry.object_id, d, count))
+            ]
+            _, entry_two, _ = robust_choice(run.job, plans, scores, worlds[: prob.worlds], prob,
+                                            heldout=worlds[prob.worlds :])  # fmt: skip
+            t2 = time.perf_counter()
+            t_one, t_two = t_one + (t1 - t0), t_two + (t2 - t1)
+            feasible = sum(p.feasible for p in plans)
+            print(
+                f"{entry.object_id} d{d}: {feasible} feasible; nominal {t1 - t0:.2f} s "
+                f"({feasible} roll-outs), second stage {t2 - t1:.2f} s ({entry_two['rollouts']}"
+                f" + {prob.predict_worlds} roll-outs); ratio {(t2 - t0) / (t1 - t0):.2f}",
+                flush=True,
+            )
+    print(f"all cells: two-stage / nominal ranking = {(t_one + t_two) / t_one:.2f}")
+    print(conditions(f"workers={args.workers}"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
