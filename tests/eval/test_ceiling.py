@@ -76,7 +76,9 @@ def test_hindsight_plans_what_the_rows_planned_and_bounds_their_choices(ceiling_
         assert x["hindsight_success"] == pytest.approx(
             row["successes"][by[m]["chosen"]] / 3, abs=1e-4
         )
-    assert "## Ceiling" in (out / "report.md").read_text()
+    text = (out / "report.md").read_text()
+    assert "## Ceiling" in text and "## Reliability" in text
+    assert (out / "reliability.png").stat().st_size > 0  # the diagram of the same bins
 
 
 def test_a_finished_cell_is_not_run_again(ceiling_run):

@@ -98,6 +98,11 @@ def write_plots(result, out: Path) -> list[Path]:
             for m, groups in agg.items()
         }
         paths.append(interval_bars(table, out / name, title=title))
+    bins = reliability(result)
+    if bins:
+        from dexnoma.eval.figures import reliability_diagram
+
+        paths.append(reliability_diagram(bins, out / "reliability.png"))
     return paths
 
 
