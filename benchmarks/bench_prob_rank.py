@@ -27,10 +27,9 @@ def main(argv=None) -> int:
 
     from dexnoma.data.units import list_objects
     from dexnoma.eval.cells import ObjectRun, SharedResources
-    from dexnoma.eval.config import ProtocolConfig, direction_vectors, rank_worlds
+    from dexnoma.eval.config import ProtocolConfig, direction_vectors
     from dexnoma.eval.protocol import _preflight
     from dexnoma.ranking.robust import robust_choice
-    from dexnoma.sim.reality import perturbed_scene
 
     config = ProtocolConfig(methods=("dexnoma",), frames=False, metrics=False,
                             workers=args.workers)  # fmt: skip
@@ -40,18 +39,14 @@ def main(argv=None) -> int:
     t_one = t_two = 0.0
     for entry in list_objects(args.objects, args.workdir)[: args.limit]:
         run = ObjectRun(entry, config, shared, config.methods, args.workdir)
-        scenes = run._rank_world_scenes()  # compiled once per object, not per cell
+        run._rank_world_scenes()  # compiled once per object, before the clock starts
         for d, u_world in enumerate(direction_vectors(3)[: args.directions]):
             _, plans, u = run.source_plans("dexnoma", d, u_world)
             t0 = time.perf_counter()
             rolls = run.job.rollouts(plans, run.nominal)
             _, scores = run.job.score(plans, [rolls], u)
             t1 = time.perf_counter()
-            count = prob.worlds + prob.predict_worlds
-            worlds = [
-                (perturbed_scene(scenes[k % len(scenes)], w.physics), w.placement)
-                for k, w in enumerate(rank_worlds(config, entry.object_id, d, count))
-            ]
+            worlds = run.rank_world_pairs(d, prob.worlds + prob.predict_worlds)
             _, entry_two, _ = robust_choice(run.job, plans, scores, worlds[: prob.worlds], prob,
                                             heldout=worlds[prob.worlds :])  # fmt: skip
             t2 = time.perf_counter()

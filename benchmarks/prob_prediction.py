@@ -28,10 +28,9 @@ def main(argv=None) -> int:
 
     from dexnoma.data.units import list_objects
     from dexnoma.eval.cells import ObjectRun, SharedResources
-    from dexnoma.eval.config import ProtocolConfig, direction_vectors, rank_worlds
+    from dexnoma.eval.config import ProtocolConfig, direction_vectors
     from dexnoma.eval.protocol import _preflight
     from dexnoma.planning.plan import plans_digest
-    from dexnoma.sim.reality import perturbed_scene
 
     report = Path(args.report)
     saved = json.loads((report / "config.json").read_text())["config"]
@@ -58,19 +57,15 @@ def main(argv=None) -> int:
         if not todo:
             continue
         run = ObjectRun(entry, config, shared, (args.method,), report)
-        scenes = run._rank_world_scenes()
         for d in todo:
             rec = records[(entry.object_id, d)]
             _, plans, _ = run.source_plans(args.method, d, dirs[d])
             if plans_digest(plans) != rec["plans_digest"]:
                 raise SystemExit(f"{entry.object_id} d{d}: the plans differ from the report's")
-            count = prob.worlds + prob.predict_worlds
-            worlds = rank_worlds(config, entry.object_id, d, count)
+            worlds = run.rank_world_pairs(d, prob.worlds + prob.predict_worlds)[prob.worlds :]
             again = [
-                run.job.rollouts([plans[rec["chosen"]]], w.placement,
-                                 scene=perturbed_scene(scenes[k % len(scenes)], w.physics))[0]
-                for k, w in enumerate(worlds) if k >= prob.worlds
-            ]  # fmt: skip
+                run.job.rollouts([plans[rec["chosen"]]], pl, scene=scene)[0] for scene, pl in worlds
+            ]
             row = {
                 "object_id": entry.object_id,
                 "direction_index": d,

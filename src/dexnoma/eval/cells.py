@@ -187,36 +187,37 @@ class ObjectRun:
                 ("rollout", method.candidates, d),
                 lambda: [self.job.rollouts(plans, self.nominal)],
             )
-        from dexnoma.sim.reality import perturbed_scene
 
         def run_worlds():
-            scenes = self._rank_world_scenes()
-            worlds = rank_worlds(self.config, self.entry.object_id, d)
             return [
-                self.job.rollouts(
-                    plans, w.placement, scene=perturbed_scene(scenes[k % len(scenes)], w.physics)
-                )
-                for k, w in enumerate(worlds)
+                self.job.rollouts(plans, placement, scene=scene)
+                for scene, placement in self.rank_world_pairs(d, self.config.rank_worlds)
             ]
 
         return self._cached(("rollout-worlds", method.candidates, d), run_worlds)
+
+    def rank_world_pairs(self, d: int, count: int) -> list[tuple]:
+        """The rankers' first ``count`` worlds of direction ``d`` (``rank_worlds``) as
+        ``[(scene, placement)]``: a scaled perceived mesh's scene with the world's physics."""
+        from dexnoma.sim.reality import perturbed_scene
+
+        scenes = self._rank_world_scenes()
+        return [
+            (perturbed_scene(scenes[k % len(scenes)], w.physics), w.placement)
+            for k, w in enumerate(rank_worlds(self.config, self.entry.object_id, d, count))
+        ]
 
     def _stage_two(self, method, d: int, plans, scores: np.ndarray):
         """``dexnoma-prob``'s second stage (``ranking.robust.robust_choice``) in the
         ``prob.worlds`` sampled worlds of this direction (``dexnoma-prob-closed``: closed-
         loop roll-outs, as its first stage's), and its seconds."""
         from dexnoma.ranking.robust import robust_choice
-        from dexnoma.sim.reality import perturbed_scene
 
         prob = self.config.prob
 
         def run():
-            scenes = self._rank_world_scenes()
-            count = prob.worlds + prob.predict_worlds  # the first K choose, the rest predict
-            worlds = [
-                (perturbed_scene(scenes[k % len(scenes)], w.physics), w.placement)
-                for k, w in enumerate(rank_worlds(self.config, self.entry.object_id, d, count))
-            ]
+            # the first K choose, the rest predict
+            worlds = self.rank_world_pairs(d, prob.worlds + prob.predict_worlds)
             executor = self._ranking(d) if method.closed else None  # closed: the feedback push
             choosing, heldout = worlds[: prob.worlds], worlds[prob.worlds :]
             return robust_choice(self.job, plans, scores, choosing, prob, executor, heldout)
