@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 
 def main(argv=None) -> int:
@@ -37,8 +38,9 @@ def main(argv=None) -> int:
     shared = SharedResources()
     _preflight(config, shared)
     t_one = t_two = 0.0
-    for entry in list_objects(args.objects, args.workdir)[: args.limit]:
-        run = ObjectRun(entry, config, shared, config.methods, args.workdir)
+    workdir = Path(args.workdir)
+    for entry in list_objects(args.objects, workdir)[: args.limit]:
+        run = ObjectRun(entry, config, shared, config.methods, workdir)
         run._rank_world_scenes()  # compiled once per object, before the clock starts
         for d, u_world in enumerate(direction_vectors(3)[: args.directions]):
             _, plans, u = run.source_plans("dexnoma", d, u_world)
