@@ -26,10 +26,12 @@ def main(argv=None) -> int:
 
     from conditions import conditions
 
+    from dexnoma.baselines.methods import get_method
     from dexnoma.data.units import list_objects
     from dexnoma.eval.cells import ObjectRun, SharedResources
     from dexnoma.eval.config import ProtocolConfig, direction_vectors
     from dexnoma.eval.protocol import _preflight
+    from dexnoma.planning.world import table_direction
     from dexnoma.ranking.robust import robust_choice
 
     config = ProtocolConfig(methods=("dexnoma",), frames=False, metrics=False,
@@ -43,7 +45,8 @@ def main(argv=None) -> int:
         run = ObjectRun(entry, config, shared, config.methods, workdir)
         run._rank_world_scenes()  # compiled once per object, before the clock starts
         for d, u_world in enumerate(direction_vectors(3)[: args.directions]):
-            _, plans, u = run.source_plans("dexnoma", d, u_world)
+            _, _, plans, _ = run.source_plans(get_method("dexnoma"), d, u_world)
+            u = table_direction(u_world)
             t0 = time.perf_counter()
             rolls = run.job.rollouts(plans, run.nominal)
             _, scores = run.job.score(plans, [rolls], u)

@@ -26,6 +26,7 @@ def main(argv=None) -> int:
 
     from conditions import conditions
 
+    from dexnoma.baselines.methods import get_method
     from dexnoma.data.units import list_objects
     from dexnoma.eval.cells import ObjectRun, SharedResources
     from dexnoma.eval.config import ProtocolConfig, direction_vectors
@@ -59,7 +60,7 @@ def main(argv=None) -> int:
         run = ObjectRun(entry, config, shared, (args.method,), report)
         for d in todo:
             rec = records[(entry.object_id, d)]
-            _, plans, _ = run.source_plans(args.method, d, dirs[d])
+            _, _, plans, _ = run.source_plans(get_method(args.method), d, dirs[d])
             if plans_digest(plans) != rec["plans_digest"]:
                 raise SystemExit(f"{entry.object_id} d{d}: the plans differ from the report's")
             worlds = run.rank_world_pairs(d, prob.worlds + prob.predict_worlds)[prob.worlds :]

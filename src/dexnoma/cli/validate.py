@@ -191,6 +191,7 @@ def run(args) -> int:
     for name, arr in pf.labels.items():
         if name not in labels and len(arr) == len(pf):
             labels[name] = np.asarray(arr)[rows]
+    cfg = {"validate": config.to_dict(), "source": pf.config, "poses": str(Path(args.poses))}
     worlds_summary = None
     if worlds_cfg is not None:
         from dexnoma.sim.robust_labels import label_worlds, world_labels, worlds_summary_of
@@ -200,12 +201,8 @@ def run(args) -> int:
         labels.update(robust)
         worlds_summary = worlds_summary_of(robust, report.num_original)
         worlds_summary["seconds"] = round(time.perf_counter() - t1, 3)
-    cfg = {"validate": config.to_dict(), "source": pf.config, "poses": str(Path(args.poses))}
-    if worlds_cfg is not None:
-        cfg["worlds"] = {
-            "config": worlds_cfg.to_dict(),
-            "draws": [w.to_dict() for w in label_worlds(worlds_cfg)],
-        }
+        draws = [w.to_dict() for w in label_worlds(worlds_cfg)]
+        cfg["worlds"] = {"config": worlds_cfg.to_dict(), "draws": draws}
     cfg.update(mesh_scale=scale, object_pose=pose_mode)
     out = save_poses(
         args.out,

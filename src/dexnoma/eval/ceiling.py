@@ -37,13 +37,15 @@ ROBUST_FRACTION = 0.8  # a candidate "survives the gap" in >= 4 of 5 worlds
 def hindsight_cell(run, d: int, u_world: np.ndarray) -> dict:
     """One cell's hindsight record: ``successes[i]`` of feasible candidate ``i`` (``None``
     for infeasible ones) over the cell's trial worlds, in ``run`` (an ``ObjectRun``)."""
+    from dexnoma.baselines.methods import get_method
     from dexnoma.eval.config import trial_placements, trial_worlds
     from dexnoma.planning.plan import plans_digest
+    from dexnoma.ranking.score import push_verdict
     from dexnoma.sim.reality import standing_draw
 
     cfg, oid = run.config, run.entry.object_id
     t0 = time.perf_counter()
-    _, plans, _ = run.source_plans("dexnoma", d, u_world)
+    _, _, plans, _ = run.source_plans(get_method("dexnoma"), d, u_world)
     placements = trial_placements(cfg, oid, d)
     worlds = [
         w if w is None else standing_draw(run.true_scene, w) for w in trial_worlds(cfg, oid, d)
@@ -55,9 +57,7 @@ def hindsight_cell(run, d: int, u_world: np.ndarray) -> dict:
         for i, p in enumerate(plans)
     ]
     toppled = [
-        None
-        if not p.feasible
-        else int(sum((t[i].push_reason or t[i].reason) == "toppled" for t in per_trial))
+        None if not p.feasible else int(sum(push_verdict(t[i]) == "toppled" for t in per_trial))
         for i, p in enumerate(plans)
     ]
     return {
@@ -107,14 +107,9 @@ def _object_rows(entry, todo: list[int], config, out) -> list[dict]:
 
 def _ray_object_rows(entry, todo, config, out) -> list[dict]:
     """A Ray task: one object's hindsight cells on one CPU."""
-    from dataclasses import replace
+    from dexnoma.eval.protocol import one_cpu
 
-    import torch
-
-    torch.set_num_threads(1)
-    if config.workers is None:
-        config = replace(config, workers=1)
-    return _object_rows(entry, todo, config, out)
+    return _object_rows(entry, todo, one_cpu(config), out)
 
 
 def ceiling_rows(out: str | Path, records: list[dict]) -> list[dict]:

@@ -160,18 +160,10 @@ class ObjectRun:
     def _rank_world_scenes(self) -> list:
         """K scenes of the perceived mesh scaled per axis (the ranking's geometry draws)."""
         if self._rank_scenes is None:
-            from dexnoma.objects.perceive import scale_axes
-            from dexnoma.planning.robot import build_arm_scene
+            from dexnoma.planning.robust_rank import scaled_arm_scenes
 
-            self._rank_scenes = [
-                build_arm_scene(
-                    scale_axes(self.seen, s),
-                    [scale_axes(p, s) for p in self.seen_parts],
-                    self.base.arm,
-                    self.base.scene,
-                )
-                for s in rank_scales(self.config, self.entry.object_id)
-            ]
+            scales = rank_scales(self.config, self.entry.object_id)
+            self._rank_scenes = scaled_arm_scenes(self.seen, self.seen_parts, scales, self.base)
         return self._rank_scenes
 
     def _rollouts(self, method, d: int, plans) -> tuple[list[list], float]:
@@ -225,21 +217,23 @@ class ObjectRun:
         kind = "rollout-prob-closed" if method.closed else "rollout-prob"
         return self._cached((kind, method.candidates, d), run)
 
-    def source_plans(self, name: str, d: int, u_world: np.ndarray):
-        """``(candidates, plans, u)`` of method ``name``'s pose source in cell ``d``,
-        sampled and planned exactly as its row does (cached: shared with the rows)."""
-        from dexnoma.baselines.methods import get_method
+    def source_plans(self, method, d: int, u_world: np.ndarray):
+        """``(candidates, sampling seconds, plans, planning seconds)`` of ``method``'s pose
+        source in cell ``d`` (cached: shared by the rows of one source, the ceiling's
+        hindsight and the benchmarks); the job is left configured for ``method``."""
         from dexnoma.planning.world import table_direction
         from dexnoma.ranking.score import rank_config
 
-        method, cfg = get_method(name), self.config
+        cfg = self.config
         seed = cell_seed(cfg.seed, self.entry.object_id, d)
-        u = table_direction(u_world)
-        candidates, _ = self._sample(method, d, self.nominal.direction_to_object(u_world), seed)
+        u_obj = self.nominal.direction_to_object(u_world)
+        candidates, latency = self._sample(method, d, u_obj, seed)
+        if candidates.ndim != 2 or candidates.shape[0] == 0:
+            raise ConfigError("push needs at least one candidate pose (N, 25)")
         score = rank_config(method.score or cfg.rank, self.base.rank)
         self.job.set_config(replace(self.base, rank_mode=method.rank_mode, seed=seed, rank=score))
-        plans, _ = self._plans(method, d, candidates, u)
-        return candidates, plans, u
+        plans, seconds = self._plans(method, d, candidates, table_direction(u_world))
+        return candidates, latency, plans, seconds
 
     def _trial_scenes(self, d: int, worlds: list):
         from dexnoma.sim.reality import perturbed_scene
@@ -258,7 +252,6 @@ class ObjectRun:
         from dexnoma.planning.plan import plans_digest
         from dexnoma.planning.push import PushOutcome
         from dexnoma.planning.world import table_direction
-        from dexnoma.ranking.score import rank_config
 
         cfg = self.config
         method = get_method(name)
@@ -294,31 +287,24 @@ class ObjectRun:
         timings: dict[str, float] = {}
         try:
             u = table_direction(u_world)
-            u_obj = self.nominal.direction_to_object(u_world)
-            candidates, latency = self._sample(method, d, u_obj, seed)
-            if candidates.ndim != 2 or candidates.shape[0] == 0:
-                raise ConfigError("push needs at least one candidate pose (N, 25)")
+            candidates, latency, plans, timings["plan"] = self.source_plans(method, d, u_world)
             record["sampling_seconds"] = round(latency, 4)
             record["sampling_seconds_per_pose"] = round(latency / max(len(candidates), 1), 6)
             record.update(provenance(name, cfg, self.ctx))
-            score = rank_config(method.score or cfg.rank, self.base.rank)
-            self.job.set_config(
-                replace(self.base, rank_mode=method.rank_mode, seed=seed, rank=score)
-            )
-            plans, timings["plan"] = self._plans(method, d, candidates, u)
             record["plans_digest"] = plans_digest(plans)
             record["num_time_capped"] = sum(p.time_capped for p in plans)
             terms: list = [None] * len(plans)
             scores = np.full(len(plans), np.nan)
-            rolls = None
+            rolls = prediction = None  # prediction: dexnoma-prob's, from its held-out worlds
             if method.rank_mode == "eq3":
                 rolls, timings["rank"] = self._rollouts(method, d, plans)
                 terms, scores = self.job.score(plans, rolls, u)
             chosen = self.job.choose(plans, scores)
             if method.prob:
-                chosen, rolls, record["robust"], seconds = self._robust_choice(
+                (chosen, record["robust"], predicting), seconds = self._stage_two(
                     method, d, plans, scores
                 )
+                prediction = predicted(predicting)  # the held-out worlds' roll-outs
                 timings["rank"] += seconds
         except DexnomaError as exc:
             record["error"] = str(exc)
@@ -341,7 +327,9 @@ class ObjectRun:
                     for i, pl in enumerate(placements)
                 ]
             timings["execute"] = time.perf_counter() - t1
-            record["predicted"] = self._predicted(method, d, plans, chosen, rolls)
+            record["predicted"] = (
+                prediction if method.prob else self._predicted(method, d, plans, chosen, rolls)
+            )
         summary = outcome.summary()
         keys = ("num_candidates", "num_feasible", "infeasible_reasons", "chosen")
         record.update({k: summary[k] for k in (*keys, "chosen_score", "chosen_terms")})
@@ -365,17 +353,6 @@ class ObjectRun:
         record["seconds"]["sample"] = round(latency, 3)
         record["seconds"]["total"] = round(time.perf_counter() - t0, 3)
         return record
-
-    def _robust_choice(self, method, d: int, plans, scores: np.ndarray):
-        """The two-stage choice (``ranking/robust.py``): the chosen plan (or ``None``), the
-        roll-outs its prediction reads as one list per world over all plans (for
-        ``predicted``: the held-out worlds), the record's ``robust`` entry and the second
-        stage's seconds."""
-        (chosen, entry, predicting), seconds = self._stage_two(method, d, plans, scores)
-        full = [[None] * len(plans) for _ in predicting]
-        for w, r in enumerate(predicting):
-            full[w][chosen] = r
-        return chosen, full, entry, seconds
 
     def _predicted(self, method, d: int, plans, chosen: int, rolls) -> dict | None:
         """The ranking's prediction for the chosen plan: its roll-out(s) in the planning

@@ -369,15 +369,21 @@ def _object_cells(entry, info: dict, todo, config, shared, methods, out):
     return info, (runner.cell(d, directions[d], name) for d, name in todo)
 
 
-def _object_task(entry, info, todo, config: ProtocolConfig, methods, out) -> tuple[dict, list]:
-    """A Ray task: one object's cells on one CPU (its own models, one roll-out thread)."""
+def one_cpu(config: ProtocolConfig) -> ProtocolConfig:
+    """A Ray task's setting: torch on one thread, one roll-out thread unless ``workers``."""
     from dataclasses import replace
 
     import torch
 
     torch.set_num_threads(1)
-    if config.workers is None:
-        config = replace(config, workers=1)
+    return replace(config, workers=1) if config.workers is None else config
+
+
+def _object_task(entry, info, todo, config: ProtocolConfig, methods, out) -> tuple[dict, list]:
+    """A Ray task: one object's cells on one CPU (its own models, one roll-out thread)."""
+    from dataclasses import replace
+
+    config = one_cpu(config)
     shared = SharedResources()
     _preflight(replace(config, methods=tuple(methods)), shared)
     info, records = _object_cells(entry, info, todo, config, shared, methods, out)

@@ -202,14 +202,12 @@ def ceiling_json(result) -> dict | None:
 
     if not result.ceiling:
         return None
+
+    def rounded(d: dict) -> dict:
+        return {k: _json_num(v) if isinstance(v, float) else v for k, v in d.items()}
+
     c = ceiling_summary(result.ceiling, result.records)
-    methods = c.pop("methods")
-    out = {k: _json_num(v) if isinstance(v, float) else v for k, v in c.items()}
-    out["methods"] = {
-        m: {k: _json_num(v) if isinstance(v, float) else v for k, v in x.items()}
-        for m, x in methods.items()
-    }
-    return out
+    return {**rounded(c), "methods": {m: rounded(x) for m, x in c["methods"].items()}}
 
 
 def _json_num(x):

@@ -24,6 +24,21 @@ from dexnoma.ranking.robust import ProbRankConfig, robust_choice
 from dexnoma.sim.reality import PhysicsGap, draw_physics
 
 
+def scaled_arm_scenes(mesh, parts, scales, job_config) -> list:
+    """One arm scene (``job_config``'s arm and scene) per per-axis scale ``(3,)`` of
+    ``scales``, of ``mesh`` and its convex ``parts`` scaled alike (parts stay convex: no
+    new decomposition)."""
+    from dexnoma.objects.perceive import scale_axes
+    from dexnoma.planning.robot import build_arm_scene
+
+    return [
+        build_arm_scene(
+            scale_axes(mesh, s), [scale_axes(p, s) for p in parts], job_config.arm, job_config.scene
+        )  # fmt: skip
+        for s in scales
+    ]
+
+
 @dataclass(frozen=True)
 class RankPrior:
     """The ranker's assumption about the world: physics ranges, placement noise (m,
@@ -60,16 +75,7 @@ class WorldRanker:
 
     def _scaled_scenes(self) -> list:
         if self._scenes is None:
-            from dexnoma.objects.perceive import scale_axes
-            from dexnoma.planning.robot import build_arm_scene
-
-            arm, scene = self.job_config.arm, self.job_config.scene
-            self._scenes = [
-                build_arm_scene(
-                    scale_axes(self.mesh, s), [scale_axes(p, s) for p in self.parts], arm, scene
-                )  # fmt: skip
-                for s in self.scales
-            ]
+            self._scenes = scaled_arm_scenes(self.mesh, self.parts, self.scales, self.job_config)
         return self._scenes
 
     def worlds(self, placement: ObjectPlacement) -> list[tuple]:

@@ -21,12 +21,12 @@ stages are the full K-world ranking.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from dexnoma.errors import ConfigError
+from dexnoma.ranking.score import push_verdict
 
 
 @dataclass(frozen=True)
@@ -66,14 +66,10 @@ class ProbRankConfig:
 
 
 def wilson_lower(successes: int, n: int, z: float) -> float:
-    """The Wilson score interval's lower end for ``successes`` of ``n`` at normal quantile
-    ``z`` (0 for ``n == 0``)."""
-    if n <= 0:
-        return 0.0
-    p = successes / n
-    centre = p + z * z / (2 * n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return max(0.0, (centre - half) / (1 + z * z / n))
+    """The lower end of ``eval.stats.wilson`` at normal quantile ``z`` (0 for ``n == 0``)."""
+    from dexnoma.eval.stats import wilson
+
+    return wilson(successes, n, z)[0] if n > 0 else 0.0
 
 
 def shortlist(scores: np.ndarray, feasible: np.ndarray, k: int) -> list[int]:
@@ -85,13 +81,10 @@ def shortlist(scores: np.ndarray, feasible: np.ndarray, k: int) -> list[int]:
     return [int(i) for i in order[:k]]
 
 
-def _verdict(result) -> str:
-    return result.push_reason or result.reason
-
-
 def world_stats(worlds: list[list], idx: list[int], z: float, topple_weight: float) -> dict:
     """Per plan index in ``idx``: its roll-outs ``worlds[w][j]`` (``j``: position in
-    ``idx``) summed up as ``n``, ``successes``, ``p_success``, ``p_topple``, ``lcb`` and
+    ``idx``) summed up as ``n``, ``successes``, ``topples``, ``p_success``, ``p_topple``,
+    ``lcb`` and
     ``score`` (``lcb − topple_weight · p_topple``); ``failures``: the verdicts' counts. A
     plan never simulated (``None`` in every world: infeasible) has no entry."""
     out = {}
@@ -101,7 +94,7 @@ def world_stats(worlds: list[list], idx: list[int], z: float, topple_weight: flo
         if n == 0:
             continue
         s = sum(bool(r.success) for r in runs)
-        topples = sum(_verdict(r) == "toppled" for r in runs)
+        topples = sum(push_verdict(r) == "toppled" for r in runs)
         fails: dict[str, int] = {}
         for r in runs:
             if not r.success:
@@ -111,6 +104,7 @@ def world_stats(worlds: list[list], idx: list[int], z: float, topple_weight: flo
         out[i] = {
             "n": n,
             "successes": s,
+            "topples": topples,
             "p_success": s / n,
             "p_topple": p_topple,
             "lcb": lcb,
@@ -154,9 +148,7 @@ def robust_entry(top: list[int], runs: list[list], stats: dict, chosen: int | No
         "stopped_early": sum(bool(r.stopped_early) for w in runs for r in w if r is not None),
         "chosen": None if chosen is None else rounded(stats[chosen]),
         "shortlist_successes": [stats[i]["successes"] for i in top if i in stats],
-        "shortlist_topples": [
-            round(stats[i]["p_topple"] * stats[i]["n"]) for i in top if i in stats
-        ],
+        "shortlist_topples": [stats[i]["topples"] for i in top if i in stats],
         "nominal_best": None if not top or top[0] not in stats else rounded(stats[top[0]]),
     }
 

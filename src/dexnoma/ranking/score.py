@@ -65,11 +65,11 @@ def score_terms(
         "l_goal": float(result.distance_to_target),
         "l_coll": float(bool(result.collision)),
         "l_dir": palm_direction_term(T_world_palm, u_world, palm_normal),
-        "l_fail": float(_verdict(result) in ("toppled", "rotated", "numerical_nan")),
+        "l_fail": float(push_verdict(result) in ("toppled", "rotated", "numerical_nan")),
     }
 
 
-def _verdict(result) -> str:
+def push_verdict(result) -> str:
     """The push's own verdict (a safety stop's ``collision`` is L_coll's business)."""
     return result.push_reason or result.reason
 
