@@ -31,12 +31,18 @@ import time
 from pathlib import Path
 from typing import Any
 
-from dexnoma.cli import DIRECTION_FORMAT, print_json
+from dexnoma.cli import DIRECTION_FORMAT, perception_input, print_json
 
 
 def register(subparsers: Any) -> None:
     p = subparsers.add_parser("push", help="sample → plan → rank → execute a push with the arm")
-    p.add_argument("mesh", metavar="MESH", help="object mesh (normalised to the object frame)")
+    p.add_argument(
+        "mesh",
+        metavar="MESH",
+        nargs="?",
+        default=None,
+        help="object mesh (normalised to the object frame); or --cloud / --depth",
+    )
     p.add_argument(
         "--direction",
         default="1,0",
@@ -60,10 +66,12 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--position",
-        default="0,0",
+        default=None,
         help="object position X,Y on the table (m; workspace ±0.3, default 0,0)",
     )
-    p.add_argument("--yaw", type=float, default=0.0, help="object yaw on the table (degrees)")
+    p.add_argument(
+        "--yaw", type=float, default=None, help="object yaw on the table (degrees, default 0)"
+    )
     p.add_argument("--scale", type=float, default=1.0, help="multiply the mesh (0.001: mm)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
@@ -104,6 +112,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--video", action="store_true", help="also write execution.mp4")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
+    perception_input.add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -136,11 +145,12 @@ def run(args) -> int:
     from dexnoma.types import push_direction
 
     method = get_method(args.method)
+    perception_input.check_inputs(args)
     if args.n < 1:
         raise ConfigError(f"--n must be at least 1, got {args.n}")
     u = np.asarray(push_direction(args.direction))
-    x, y = _xy(args.position, "--position")
-    placement = ObjectPlacement(x, y, float(np.radians(args.yaw)))
+    x, y = _xy(args.position or "0,0", "--position")
+    placement = ObjectPlacement(x, y, float(np.radians(args.yaw or 0.0)))
     if args.max_pushes < 1:
         raise ConfigError(f"--max-pushes must be at least 1, got {args.max_pushes}")
     closed = not args.open_loop
@@ -157,7 +167,19 @@ def run(args) -> int:
             "an open-loop multi-step push reads the simulation between pushes; run --goal "
             "--reality gap closed loop (without --open-loop)"
         )
-    mesh, T_obj_input = load_object(args.mesh, scale=args.scale)
+    perceived = None
+    if perception_input.wants_perception(args):  # the camera's object and where it stands
+        perceived, perception_doc = perception_input.perceive_from_args(args, config.arm)
+        perception_input.write_perception(out, perceived)
+        mesh, T_obj_input, placement = perceived.mesh, np.eye(4), perceived.placement
+        x, y = placement.x, placement.y
+        if abs(x) > bx or abs(y) > by:
+            raise ConfigError(
+                f"the object is at {x:.3f},{y:.3f} on the table, outside the ±{bx} × ±{by} m "
+                "workspace; check --camera-pose and --frame"
+            )
+    else:
+        mesh, T_obj_input = load_object(args.mesh, scale=args.scale)
     parts = list(convex_decomposition(mesh).parts)
     seen, seen_parts = mesh, parts
     if gap.enabled:
@@ -173,7 +195,12 @@ def run(args) -> int:
         clearance=not args.no_clearance,
         parts=seen_parts,
     )
-    source = PoseSource(str(args.mesh), args.scale, "allegro", tuple(ctx.hand().joint_names))
+    if perceived is not None:  # the model conditions on the seen points' BPS
+        from dexnoma.objects.pointcloud import to_point_cloud
+
+        ctx.cache["cloud"] = to_point_cloud(perceived.cloud_obj, ctx.cloud_points, seed=0)
+    mesh_name = str(out / "reconstruction.obj") if perceived is not None else str(args.mesh)
+    source = PoseSource(mesh_name, args.scale, "allegro", tuple(ctx.hand().joint_names))
     job = PushJob(seen, seen_parts, config, placement)
     if method.prob:  # Eq. 3's best re-scored over the ranker's own sampled worlds
         from dexnoma.eval.config import hash_seed
@@ -185,7 +212,8 @@ def run(args) -> int:
     doc = {
         "version": __version__,
         "versions": versions(),
-        "mesh": str(args.mesh),
+        "mesh": mesh_name,
+        "perception": None if perceived is None else perception_doc,
         "scale": args.scale,
         "method": method.name,
         "n": args.n,

@@ -132,8 +132,18 @@ def _read_text(path: Path) -> np.ndarray:
 def load_point_cloud(
     path: str | os.PathLike, *, scale: float = 1.0, min_points: int = MIN_POINTS
 ) -> np.ndarray:
-    """Read and validate a point cloud ``(N, 3)`` float64 from ``.npy``/``.npz``/``.ply``/
-    ``.xyz``/``.txt``; coordinates are multiplied by ``scale`` (units to metres)."""
+    """Read and validate an object's point cloud ``(N, 3)`` float64 from ``.npy``/``.npz``/
+    ``.ply``/``.xyz``/``.txt``; coordinates are multiplied by ``scale`` (units to metres)."""
+    pts = read_point_cloud(path, scale=scale)
+    return validate_point_cloud(pts, min_points=min_points, source=str(path))
+
+
+def read_point_cloud(
+    path: str | os.PathLike, *, scale: float = 1.0, drop_invalid: bool = False
+) -> np.ndarray:
+    """The points ``(N, 3)`` of a cloud file (formats of ``load_point_cloud``) times
+    ``scale``, of any extent (a camera's whole view), without the object checks;
+    ``drop_invalid``: leave out non-finite points (a depth camera's missing pixels)."""
     path = Path(path)
     if not path.is_file():
         raise MeshError(f"{path}: no such file; give the path to a point cloud or mesh")
@@ -155,7 +165,11 @@ def load_point_cloud(
         raise
     except Exception as exc:  # corrupt files surface as many exception types
         raise MeshError(f"{path}: could not be read as a point cloud ({exc})") from exc
-    return validate_point_cloud(np.asarray(pts) * scale, min_points=min_points, source=str(path))
+    pts = np.asarray(pts)
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.issubdtype(pts.dtype, np.number):
+        raise MeshError(f"{path}: expected an (N, 3) array of xyz points, got {pts.shape}")
+    pts = pts.astype(np.float64) * scale
+    return pts[np.isfinite(pts).all(axis=1)] if drop_invalid else pts
 
 
 def load_geometry(path: str | os.PathLike, *, scale: float = 1.0):
