@@ -39,6 +39,22 @@ def register(subparsers: Any) -> None:
         "than the rankers' prior; nominal: the world that plans judges",
     )
     p.add_argument(
+        "--perception",
+        default="mesh",
+        choices=("mesh", "depth"),
+        help="what planning sees under the gap: mesh (default: the perturbed closed mesh) or "
+        "depth (a simulated RGB-D camera's view of the true object, reconstructed)",
+    )
+    p.add_argument(
+        "--camera-views", type=int, default=1, help="--perception depth: cameras, 1 or 2 (1)"
+    )
+    p.add_argument(
+        "--reconstruction",
+        default="hull",
+        choices=("hull", "columns"),
+        help="--perception depth: how the unseen side is closed (hull)",
+    )
+    p.add_argument(
         "--rank",
         default="eq3+fail",
         choices=("eq3", "eq3+fail"),
@@ -124,6 +140,7 @@ def run(args) -> int:
     from dexnoma.errors import ConfigError
     from dexnoma.eval.protocol import NoiseConfig, ProtocolConfig, run_protocol
     from dexnoma.eval.report import write_report
+    from dexnoma.perception.pipeline import CameraPerception, CameraRig, SimulatedCamera
     from dexnoma.ranking.robust import ProbRankConfig
     from dexnoma.sim.reality import RealityGap
 
@@ -160,6 +177,11 @@ def run(args) -> int:
         rank=args.rank,
         rank_worlds=args.rank_worlds,
         prob=ProbRankConfig(top_k=args.prob_top_k, worlds=args.prob_worlds),
+        perception=args.perception,
+        camera=SimulatedCamera(
+            rig=CameraRig(views=args.camera_views),
+            pipeline=CameraPerception(reconstruction=args.reconstruction),
+        ),
     )
     result = run_protocol(
         args.objects,

@@ -97,14 +97,12 @@ class ObjectRun:
         self.parts = list(convex_decomposition(self.mesh).parts)
         self.extents = [round(float(e), 5) for e in self.mesh.extents]
         self.category = categorize(self.mesh.extents)
+        x, y, yaw_deg = config.nominal
+        self.nominal = ObjectPlacement(float(x), float(y), math.radians(yaw_deg))
         self.seen, self.seen_parts = self.mesh, self.parts
+        self.seen_cloud = self.camera = None
         if config.reality.enabled:
-            from dexnoma.objects.perceive import perceived_mesh, surface_deviation
-
-            seed = perception_seed(config.seed, entry.object_id)
-            self.seen = perceived_mesh(self.mesh, config.reality.perception, seed)
-            self.seen_parts = list(convex_decomposition(self.seen).parts)
-            self.perception_rms = surface_deviation(self.seen, self.mesh)
+            self._perceive()
         self.ctx = MethodContext(
             self.seen,
             model_path=config.model,
@@ -113,8 +111,8 @@ class ObjectRun:
             parts=self.seen_parts,
         )
         shared.prime(self.ctx)
-        x, y, yaw_deg = config.nominal
-        self.nominal = ObjectPlacement(float(x), float(y), math.radians(yaw_deg))
+        if self.seen_cloud is not None:  # the model conditions on what the camera saw
+            self.ctx.cache["cloud"] = self.seen_cloud
         self.base = replace(
             PushJobConfig().with_push_distance(config.push_distance), workers=config.workers
         )
@@ -127,6 +125,36 @@ class ObjectRun:
         self._cache: dict = {}
         self._rank_scenes: list | None = None
         self._sdf: dict = {}
+
+    def _perceive(self) -> None:
+        """The planning world's object under the gap: the perturbed mesh (``--perception
+        mesh``), or the camera's reconstruction of the true object at the nominal
+        placement, planned where the camera sees it (``depth``: ``self.nominal`` becomes
+        the perceived placement; the trials still stand around the true one)."""
+        from dexnoma.objects.decompose import convex_decomposition
+        from dexnoma.objects.perceive import perceived_mesh, surface_deviation
+
+        config = self.config
+        seed = perception_seed(config.seed, self.entry.object_id)
+        if config.perception == "depth":
+            from dexnoma.objects.pointcloud import to_point_cloud
+            from dexnoma.perception.pipeline import seen_in_true_frame
+
+            true = self.nominal
+            seen = config.camera.perceive(self.mesh, true, seed)
+            self.seen, self.nominal = seen.mesh, seen.placement
+            self.seen_cloud = to_point_cloud(seen.cloud_obj, 4096, seed=0)
+            self.perception_rms = surface_deviation(seen_in_true_frame(seen, true), self.mesh)
+            self.camera = {
+                "offset_mm": round(1e3 * math.hypot(seen.placement.x - true.x,
+                                                    seen.placement.y - true.y), 3),
+                "seen_points": seen.num_points,
+                "seconds": {k: round(v, 4) for k, v in seen.seconds.items()},
+            }  # fmt: skip
+        else:
+            self.seen = perceived_mesh(self.mesh, config.reality.perception, seed)
+            self.perception_rms = surface_deviation(self.seen, self.mesh)
+        self.seen_parts = list(convex_decomposition(self.seen).parts)
 
     def _cached(self, key, fn):
         """``(value, seconds)`` of ``fn()``, computed once per key."""
@@ -196,8 +224,17 @@ class ObjectRun:
         scenes = self._rank_world_scenes()
         return [
             (perturbed_scene(scenes[k % len(scenes)], w.physics), w.placement)
-            for k, w in enumerate(rank_worlds(self.config, self.entry.object_id, d, count))
+            for k, w in enumerate(
+                rank_worlds(self.config, self.entry.object_id, d, count, self._centre())
+            )
         ]
+
+    def _centre(self) -> tuple[float, float, float] | None:
+        """Where the planning world has the object, ``(x, y, yaw_deg)``, when it is not the
+        nominal placement (``--perception depth``); else None."""
+        if self.camera is None:
+            return None
+        return (self.nominal.x, self.nominal.y, math.degrees(self.nominal.yaw))
 
     def _stage_two(self, method, d: int, plans, scores: np.ndarray):
         """``dexnoma-prob``'s second stage (``ranking.robust.robust_choice``) in the
@@ -284,6 +321,9 @@ class ObjectRun:
         }
         if cfg.reality.enabled:
             record["perception_rms_mm"] = round(1e3 * self.perception_rms, 3)
+            record["perception"] = cfg.perception
+            if self.camera is not None:
+                record["camera"] = self.camera
         timings: dict[str, float] = {}
         try:
             u = table_direction(u_world)

@@ -21,8 +21,12 @@ import numpy as np
 from dexnoma.control.feedback import LoopConfig
 from dexnoma.errors import ConfigError
 from dexnoma.eval.defaults import DEFAULT_METHODS
+from dexnoma.perception.pipeline import SimulatedCamera
 from dexnoma.ranking.robust import ProbRankConfig
 from dexnoma.sim.reality import PhysicsDraw, PhysicsGap, RealityGap, draw_physics
+
+
+PERCEPTION_MODES = ("mesh", "depth")
 
 
 @dataclass(frozen=True)
@@ -49,7 +53,10 @@ class ProtocolConfig:
     ``loop`` (the feedback push and its tracker) and ``max_pushes``: the closed-loop rows;
     ``prob``: the two-stage ranking of ``dexnoma-prob`` (``ranking/robust.py``); ``prior``:
     the physics the rankers' sampled worlds are drawn from (the standard gap, also when
-    the trials run in a wider one, ``--reality wide``).
+    the trials run in a wider one, ``--reality wide``); ``perception``: what sampling,
+    planning and ranking see under the gap: ``mesh`` (the perturbed closed mesh,
+    ``objects/perceive.py``) or ``depth`` (``camera``'s simulated view of the true object
+    at the nominal placement, reconstructed: ``perception/pipeline.py``).
     """
 
     methods: tuple[str, ...] = DEFAULT_METHODS
@@ -75,6 +82,8 @@ class ProtocolConfig:
     max_pushes: int = 3
     prob: ProbRankConfig = field(default_factory=ProbRankConfig)
     prior: PhysicsGap = field(default_factory=PhysicsGap)
+    perception: str = "mesh"
+    camera: SimulatedCamera = field(default_factory=SimulatedCamera)
 
     def validate(self) -> None:
         from dexnoma.baselines.methods import METHODS, get_method
@@ -104,7 +113,19 @@ class ProtocolConfig:
         self.loop.validate()
         self.prob.validate()
         self.prior.validate()
+        self.camera.validate()
         rank_config(self.rank)
+        if self.perception not in PERCEPTION_MODES:
+            raise ConfigError(f"--perception {self.perception!r}: use mesh or depth")
+        if self.perception == "depth":
+            if not self.reality.enabled:
+                raise ConfigError("--perception depth is part of the gap; drop --reality nominal")
+            closed = [m for m in self.methods if get_method(m).closed]
+            if closed:
+                raise ConfigError(
+                    f"--perception depth runs open-loop rows only (not {','.join(closed)}): "
+                    "the tracker does not yet follow the reconstruction's frame"
+                )
 
     def resume_key(self) -> dict:
         """The settings a report folder is bound to (methods and objects may be added),
@@ -162,10 +183,12 @@ def perception_seed(seed: int, object_id: str) -> int:
     return hash_seed("perceive", seed, object_id)
 
 
-def _placements(config: ProtocolConfig, rng: np.random.Generator, count: int) -> list:
+def _placements(config: ProtocolConfig, rng: np.random.Generator, count: int, centre=None) -> list:
+    """``count`` placements, uniform noise around ``centre`` ``(x, y, yaw_deg)`` (default
+    the nominal placement)."""
     from dexnoma.planning.world import ObjectPlacement
 
-    x, y, yaw_deg = config.nominal
+    x, y, yaw_deg = config.nominal if centre is None else centre
     noise = rng.uniform(-1.0, 1.0, size=(count, 3))
     return [
         ObjectPlacement(
@@ -218,18 +241,24 @@ def rank_scales(config: ProtocolConfig, object_id: str) -> list[tuple[float, flo
 
 
 def rank_worlds(
-    config: ProtocolConfig, object_id: str, direction_index: int, count: int | None = None
+    config: ProtocolConfig,
+    object_id: str,
+    direction_index: int,
+    count: int | None = None,
+    centre=None,
 ) -> list[RankWorld]:
     """The rankers' ``count`` (default ``rank_worlds``, K) worlds for one (object,
     direction): physics drawn from ``config.prior`` (also in nominal mode: the ranking
     expects a gap), a noisy placement and one of the ``rank_scales`` (cyclically), on a
     stream independent of the evaluation's (``trial_worlds``, ``trial_placements``); the
-    first K of a longer list are the K of a shorter one."""
+    first K of a longer list are the K of a shorter one. ``centre`` ``(x, y, yaw_deg)``: where
+    the rankers believe the object stands (default the nominal placement; under
+    ``--perception depth`` the perceived one)."""
     rng = np.random.default_rng(hash_seed("rank-world", config.seed, object_id, direction_index))
     scales = rank_scales(config, object_id)
     out = []
     for k in range(config.rank_worlds if count is None else count):
         physics = draw_physics(config.prior, rng)
-        (placement,) = _placements(config, rng, 1)
+        (placement,) = _placements(config, rng, 1, centre)
         out.append(RankWorld(physics, placement, scales[k % len(scales)]))
     return out

@@ -175,6 +175,8 @@ def _check_resume(out: Path, config: ProtocolConfig, have_records: bool) -> None
                 old["prob"].setdefault("predict_worlds", new["prob"]["predict_worlds"])
             # before the rankers had their own prior, they drew from the default gap's
             old.setdefault("prior", json.loads(json.dumps(asdict(PhysicsGap()))))
+            old.setdefault("perception", "mesh")  # before the camera: the perturbed mesh
+            old.setdefault("camera", new["camera"])
         if old is not None and old["trial_rules"] != new["trial_rules"]:
             raise ConfigError(
                 f"{out} holds trials made under the rules of an earlier dexnoma (trial_rules "

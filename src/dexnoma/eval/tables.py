@@ -432,9 +432,25 @@ def _reality_line(c) -> str:
         f"friction × U[{g.friction_object[0]:g}, {g.friction_object[1]:g}], hand friction × "
         f"U[{g.friction_hand[0]:g}, {g.friction_hand[1]:g}], mass and inertia × "
         f"U[{g.mass[0]:g}, {g.mass[1]:g}], centre of mass ± {g.com_xy * 100:g} cm (x, y); "
+        f"{_perception_words(c)}; the same draws for every method."
+    )
+
+
+def _perception_words(c) -> str:
+    if c.perception == "depth":
+        rig, pipe = c.camera.rig, c.camera.pipeline
+        return (
+            f"sampling, planning and ranking see {rig.views} simulated depth camera(s) "
+            f"({rig.width}×{rig.height}, {rig.fovy_deg:g}° vertical field of view, "
+            f"{rig.distance:g} m from the workspace centre, {rig.elevation_deg:g}° down; "
+            "axial noise growing with the square of the distance, dropout at depth edges) "
+            f"and plan on its {pipe.reconstruction} reconstruction, where the camera sees it"
+        )
+    p = c.reality.perception
+    return (
         "sampling, planning and ranking see a perceived mesh (per-axis scale × "
         f"U[{p.scale[0]:g}, {p.scale[1]:g}], {p.normal_noise * 1000:g} mm smooth noise "
-        "along the normals); the same draws for every method."
+        "along the normals)"
     )
 
 

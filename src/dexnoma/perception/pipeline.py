@@ -158,3 +158,37 @@ def simulated_views(
     rng = np.random.default_rng(seed)
     depths = clean if noise is None else [add_depth_noise(d, K, noise, rng) for d in clean]
     return SimulatedViews(depths, K, poses, {"render": t1 - t0, "noise": time.perf_counter() - t1})
+
+
+@dataclass(frozen=True)
+class SimulatedCamera:
+    """A camera perceiving a known object in simulation (``dexnoma eval --perception
+    depth``, the partial-view training clouds): the ``rig``, its ``noise`` and the
+    ``pipeline`` that turns its view into an object."""
+
+    rig: CameraRig = field(default_factory=CameraRig)
+    noise: DepthNoise = field(default_factory=DepthNoise)
+    pipeline: CameraPerception = field(default_factory=CameraPerception)
+
+    def validate(self) -> None:
+        self.rig.validate()
+        self.noise.validate()
+        self.pipeline.validate()
+
+    def perceive(self, mesh, placement, seed: int) -> Perceived:
+        """What the camera makes of ``mesh`` (object frame) standing at ``placement``;
+        ``seconds`` adds the rendering and the noise."""
+        views = simulated_views(mesh, placement, self.rig, self.noise, seed)
+        seen = perceive_depth(views.depths, views.K, views.poses, None, self.pipeline, seed)
+        seen.seconds = {**views.seconds, **seen.seconds}
+        return seen
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def seen_in_true_frame(seen: Perceived, true_placement) -> trimesh.Trimesh:
+    """The reconstruction moved into the true object's frame (to compare with the truth)."""
+    mesh = seen.mesh.copy()
+    mesh.apply_transform(np.linalg.inv(true_placement.T_world_obj()) @ seen.T_world_obj)
+    return mesh
