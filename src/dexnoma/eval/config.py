@@ -25,7 +25,6 @@ from dexnoma.perception.pipeline import SimulatedCamera
 from dexnoma.ranking.robust import ProbRankConfig
 from dexnoma.sim.reality import PhysicsDraw, PhysicsGap, RealityGap, draw_physics
 
-
 PERCEPTION_MODES = ("mesh", "depth")
 
 

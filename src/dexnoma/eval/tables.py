@@ -426,7 +426,7 @@ def _reality_line(c) -> str:
             "Reality: nominal (the world that executes is the one that plans and ranks, "
             "up to the placement noise)."
         )
-    g, p = c.reality.physics, c.reality.perception
+    g = c.reality.physics
     return (
         "Reality: gap. Each trial executes on the true mesh in its own world: table/object "
         f"friction × U[{g.friction_object[0]:g}, {g.friction_object[1]:g}], hand friction × "
