@@ -273,3 +273,29 @@ def test_ctrl_c_saves_a_checkpoint_and_stops(tmp_path, tiny_data):
     assert signal.getsignal(signal.SIGINT) is before
     state = read_checkpoint(tmp_path / "run" / CHECKPOINT_FILE).state
     assert (state.epoch, state.batch_in_epoch, state.step) == (0, 5, 5)
+
+
+def test_fine_tuning_starts_from_the_init_models_weights_and_normaliser(tmp_path, tiny_run):
+    """``init``: a run starts where the given model ended (its EMA weights and its
+    normaliser, not one fitted to the new data)."""
+    from dexnoma.generative.diffusion import fit_normalizer
+
+    start = load_model(tiny_run)
+    poses, bps, obj = synthetic(n=64, seed=5)  # other data: the normaliser is not refit
+    data = TensorPoseDataset(poses, bps, obj)
+    cfg = tiny_config(epochs=1, checkpoint_every=1).with_train(init=str(tiny_run / MODEL_FILE))
+    train(cfg, data, None, tmp_path / "ft", device="cpu", progress=False, tensorboard=False)
+    tuned = load_model(tmp_path / "ft")
+    for a, b in zip(start.normalizer.tensors().values(), tuned.normalizer.tensors().values(),
+                    strict=True):  # fmt: skip
+        assert torch.equal(a, b)
+    assert not torch.equal(
+        fit_normalizer(data).tensors()["pose_lo"], start.normalizer.tensors()["pose_lo"]
+    )
+    # one epoch of small steps from the init weights stays near them; a fresh init does not
+    near = [(p - q).abs().max() for p, q in zip(start.model.parameters(), tuned.model.parameters(),
+                                                strict=True)]  # fmt: skip
+    assert max(near) < 0.05
+    other = tiny_config(epochs=1, lr=1e-6).with_train(init="/no/such/model.safetensors")
+    with pytest.raises(DexnomaError):
+        train(other, data, None, tmp_path / "bad", device="cpu", progress=False, tensorboard=False)

@@ -92,6 +92,15 @@ def register(subparsers: Any) -> None:
     r.add_argument("--workers", type=int, default=1, help="simulation threads (1)")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=_relabel)
+    w = sub.add_parser("views", help="partial depth-camera views of a dataset's objects")
+    w.add_argument("dataset", metavar="DATASET")
+    w.add_argument("--out", required=True, metavar="DIR", help="views folder (re-run to resume)")
+    w.add_argument("--views", type=int, default=2, help="camera views per object (2)")
+    w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--splits", default="train,val", help="splits covered (train,val)")
+    w.add_argument("--max-chunks", type=int, default=None, help="write at most N chunks")
+    w.add_argument("--json", action="store_true")
+    w.set_defaults(func=_views)
     u = sub.add_parser("unpack", help="a dataset (config.json, data.zarr) from packs")
     u.add_argument("packs", metavar="PACKS")
     u.add_argument("--out", required=True, metavar="DATASET", help="dataset folder")
@@ -203,6 +212,23 @@ def _pack(args) -> int:
         f"{len(new)} new pack(s); {args.into} holds {totals['units']} units, "
         f"{totals['successful_poses']} successful poses, {totals['bytes'] / 1e6:.1f} MB",
     )
+
+
+def _views(args) -> int:
+    from dexnoma.data.partial_views import PartialViewsConfig, build_partial_views
+
+    config = PartialViewsConfig(
+        views=args.views, seed=args.seed, splits=tuple(args.splits.split(","))
+    )
+    summary = build_partial_views(args.dataset, args.out, config, max_chunks=args.max_chunks)
+    if args.json:
+        print_json(summary)
+    else:
+        sys.stdout.write(
+            f"views: {summary['chunks']}/{summary['chunks_total']} chunks of "
+            f"{summary['objects']} objects in {summary['out']} ({summary['seconds']} s)\n"
+        )
+    return 0
 
 
 def _relabel(args) -> int:

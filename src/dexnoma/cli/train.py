@@ -34,9 +34,47 @@ def register(subparsers: Any) -> None:
         help="clip the training poses' joints to the hand's limits (the dataset's hand, "
         "allegro for .npz)",
     )
+    p.add_argument(
+        "--partial-views",
+        default=None,
+        metavar="DIR",
+        help="a dataset's partial camera views (`dexnoma dataset views`): condition "
+        "--partial-fraction of the training poses on one of them",
+    )
+    p.add_argument(
+        "--partial-fraction",
+        type=float,
+        default=None,
+        help="share of the poses on a partial view (default 0.5 with --partial-views)",
+    )
+    p.add_argument(
+        "--init",
+        default=None,
+        metavar="MODEL",
+        help="fine-tune: start from this model's weights and normaliser (a model file, run "
+        "folder, or 'shipped')",
+    )
     p.add_argument("--no-tensorboard", action="store_true", help="skip the TensorBoard logs")
     p.add_argument("--json", action="store_true", help="print one JSON summary line")
     p.set_defaults(func=run)
+
+
+def _init_path(init: str | None) -> str | None:
+    from dexnoma.generative.checkpoint import resolve_model_path
+
+    if init is None:
+        return None
+    return str(resolve_model_path(None if init == "shipped" else init).resolve())
+
+
+def _partial_fraction(args) -> float | None:
+    from dexnoma.errors import ConfigError
+
+    if args.partial_views is None:
+        if args.partial_fraction not in (None, 0.0):
+            raise ConfigError("--partial-fraction needs --partial-views DIR")
+        return None
+    return 0.5 if args.partial_fraction is None else args.partial_fraction
 
 
 def _resolve_config(args):
@@ -58,6 +96,8 @@ def _resolve_config(args):
         "lr": args.lr,
         "seed": args.seed,
         "checkpoint_every": args.checkpoint_every,
+        "partial_fraction": _partial_fraction(args),
+        "init": _init_path(args.init),
     }
     changes = {k: v for k, v in changes.items() if v is not None}
     if saved is not None:
@@ -74,7 +114,24 @@ def _resolve_config(args):
     return config, False
 
 
+def _with_partial_views(train_ds, info: dict, folder: str, config):
+    """The training set with ``partial_fraction`` of its poses on a partial view."""
+    from dexnoma.data.partial_views import PartialViews
+    from dexnoma.data.torch_dataset import PartialViewDataset, PoseDataset
+    from dexnoma.errors import ConfigError
+
+    if not isinstance(train_ds, PoseDataset):
+        raise ConfigError("--partial-views needs a dataset folder as --data (not an .npz)")
+    views = PartialViews.load(folder, int(train_ds.bps.shape[0]))
+    wrapped = PartialViewDataset(train_ds, views, config.train.partial_fraction, config.train.seed)
+    info = info | {"partial_views": {"path": str(Path(folder).resolve()),
+                                     "views": int(views.bps.shape[1]),
+                                     "poses_on_a_view": wrapped.num_partial}}  # fmt: skip
+    return wrapped, info
+
+
 def run(args) -> int:
+    from dexnoma.errors import ConfigError
     from dexnoma.generative.checkpoint import CHECKPOINT_FILE, MODEL_FILE
     from dexnoma.generative.data import load_training_data
     from dexnoma.generative.train import resolve_device, train
@@ -84,6 +141,10 @@ def run(args) -> int:
     train_ds, val_ds, info = load_training_data(
         args.data, config.train.val_fraction, config.train.seed, clip_joints=args.clip_joints
     )
+    if config.train.partial_fraction > 0:
+        if args.partial_views is None:
+            raise ConfigError(f"{args.out} trains on partial views; give --partial-views DIR")
+        train_ds, info = _with_partial_views(train_ds, info, args.partial_views, config)
     if resuming:
         sys.stderr.write(f"train: resuming {args.out}\n")
     sys.stderr.write(

@@ -72,3 +72,49 @@ def retrieval_index(path: str | Path, split: str = "train") -> RetrievalIndex:
     return RetrievalIndex(
         units["object_id"][rows], units["direction_angle"][rows], units["bps"][rows], per_unit
     )
+
+
+class PartialViewDataset(Dataset):
+    """A ``PoseDataset`` of which a seeded ``fraction`` of the poses is conditioned on one
+    of its unit's partial camera views (``data/partial_views.py``) instead of the full
+    cloud: the view's BPS, and the pose moved into the view's frame (the reconstruction's,
+    where a robot would plan it). Which poses and which view is fixed per pose by ``seed``
+    (every epoch the same: a resumed run trains on the same items); a unit without a valid
+    view keeps the full cloud. Items as ``PoseDataset``'s."""
+
+    def __init__(self, base: PoseDataset, views, fraction: float, seed: int = 0):
+        from dexnoma.data.partial_views import poses_into_view
+
+        if not 0.0 <= fraction <= 1.0:
+            raise ConfigError(f"--partial-fraction must be in [0, 1], got {fraction}")
+        n, n_views = len(base), views.bps.shape[1]
+        rng = np.random.default_rng(seed)
+        unit = base.unit.numpy()
+        pick = rng.random(n) < fraction
+        view = rng.integers(0, n_views, n)
+        use = pick & views.valid[unit, view]
+        self.view = torch.as_tensor(np.where(use, view, -1))
+        poses = base.poses.numpy().astype(np.float64)
+        idx = np.flatnonzero(use)
+        poses[idx] = poses_into_view(poses[idx], views.T[unit[idx], view[idx]])
+        self.poses = torch.as_tensor(poses.astype(np.float32))
+        self.unit = base.unit
+        self.bps = base.bps
+        self.bps_view = torch.as_tensor(views.bps)
+        self.object_ids = base.object_ids
+        self.num_partial = int(use.sum())
+
+    def __len__(self) -> int:
+        return int(self.poses.shape[0])
+
+    def get_batch(self, idx) -> dict:
+        idx = torch.as_tensor(idx, dtype=torch.int64)
+        u, v = self.unit[idx], self.view[idx]
+        bps = self.bps[u].clone()
+        partial = v >= 0
+        bps[partial] = self.bps_view[u[partial], v[partial]]
+        return {"pose": self.poses[idx], "bps": bps}
+
+    def __getitem__(self, i: int) -> dict:
+        batch = self.get_batch([i])
+        return {"pose": batch["pose"][0], "bps": batch["bps"][0], "unit": int(self.unit[i])}

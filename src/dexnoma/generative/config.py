@@ -47,7 +47,10 @@ class TrainConfig:
     ``checkpoint_every``: epochs between checkpoints (and always at the end; Table V
     ``snapshot_freq``); ``log_every``: optimiser steps between TensorBoard scalars
     (``print_freq``); ``val_fraction``: share of the objects held out for validation when
-    the data file has no split of its own.
+    the data file has no split of its own; ``partial_fraction``: share of the training
+    poses conditioned on a partial camera view (``--partial-views``) instead of the full
+    cloud; ``init``: the model file whose weights and normaliser the run starts from
+    (fine-tuning; ``None``: the seeded initialisation).
     """
 
     epochs: int = 200
@@ -65,6 +68,8 @@ class TrainConfig:
     log_every: int = 10
     val_fraction: float = 0.1
     val_batch_size: int = 1024
+    partial_fraction: float = 0.0
+    init: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -82,6 +87,7 @@ class TrainConfig:
             (self.warmup_steps >= 0, "warmup_steps must be >= 0"),
             (self.checkpoint_every >= 1, "checkpoint_every must be >= 1"),
             (0.0 <= self.val_fraction < 1.0, "val_fraction must be in [0, 1)"),
+            (0.0 <= self.partial_fraction <= 1.0, "partial_fraction must be in [0, 1]"),
         ]
         for ok, msg in checks:
             if not ok:

@@ -206,7 +206,10 @@ def train(
         )
     t_start = time.perf_counter()
     model = init_model(config).to(dev)
-    normalizer = (ckpt.normalizer if ckpt else fit_normalizer(train_data)).to(dev)
+    if ckpt is None and tc.init is not None:  # fine-tune: its weights and its normaliser
+        normalizer = _start_from(model, config, tc.init).to(dev)
+    else:
+        normalizer = (ckpt.normalizer if ckpt else fit_normalizer(train_data)).to(dev)
     sched = train_scheduler(config.scheduler)
     optimizer = torch.optim.Adam(
         model.parameters(),
@@ -373,6 +376,20 @@ def train(
         count_parameters(model),
         {"steps_per_epoch": steps_per_epoch, "total_steps": total_steps, "device": str(dev)},
     )
+
+
+def _start_from(model: PoseUNet, config: RunConfig, path: str):
+    """Load the weights of the model file at ``path`` into ``model``; its normaliser."""
+    from dexnoma.generative.checkpoint import load_model
+
+    start = load_model(path)
+    if start.config.model != config.model:
+        raise ConfigError(
+            f"--init {path} is a {start.config.preset!r} network of another shape; "
+            f"fine-tune with --preset {start.config.preset}"
+        )
+    model.load_state_dict(start.model.state_dict())
+    return start.normalizer
 
 
 def _diff(a: RunConfig, b: RunConfig) -> str:

@@ -1,0 +1,96 @@
+"""Partial camera views for training: the frames of a view, and a dataset conditioned on
+them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from dexnoma.data.partial_views import (
+    PartialViews,
+    PartialViewsConfig,
+    object_views,
+    poses_into_view,
+    unit_view,
+)
+from dexnoma.data.torch_dataset import PartialViewDataset
+
+
+@pytest.fixture(scope="module")
+def box_views():
+    box = trimesh.creation.box((0.08, 0.05, 0.10))
+    box.apply_translation((0.0, 0.0, 0.05))
+    return box, object_views(box, PartialViewsConfig(views=2), seed=3)
+
+
+def test_a_views_points_lie_on_the_object_in_its_frame(box_views):
+    box, views = box_views
+    assert len(views) == 2 and all(v is not None for v in views)
+    for cloud, T_obj_view in views:
+        assert cloud.shape == (4096, 3)
+        in_obj = cloud @ T_obj_view[:3, :3].T + T_obj_view[:3, 3]
+        _, dist, _ = trimesh.proximity.closest_point(box, in_obj[::8])
+        assert np.quantile(dist, 0.95) < 0.004  # depth noise, a few mm
+        # the view's frame is its reconstruction's: centred on what was seen
+        assert np.linalg.norm(T_obj_view[:2, 3]) < 0.03 and abs(T_obj_view[2, 3]) < 2e-3
+
+
+def test_unit_view_and_poses_into_view_agree_with_the_object_frame(box_views):
+    from dexnoma.generative.sampling import poses_to_object_frame
+
+    _, views = box_views
+    cloud, T_obj_view = views[0]
+    angle = math.pi / 2
+    bps, T_canon_view = unit_view(cloud, T_obj_view, angle)
+    assert bps.shape == (4096,) and np.isfinite(bps).all()
+    rng = np.random.default_rng(0)
+    poses = rng.normal(size=(5, 25))
+    in_view = poses_into_view(poses, np.repeat(T_canon_view[None], 5, axis=0))
+    # the same pose, taken to the object frame either way, is the same pose
+    via_view = poses_to_object_frame(in_view, angle).astype(np.float64)
+    direct = poses_to_object_frame(poses, angle).astype(np.float64)
+    R, p = T_obj_view[:3, :3], T_obj_view[:3, 3]
+    np.testing.assert_allclose(via_view[:, :3] @ R.T + p, direct[:, :3], atol=1e-5)
+    np.testing.assert_allclose(via_view[:, 3:9].reshape(-1, 3) @ R.T,
+                               direct[:, 3:9].reshape(-1, 3), atol=1e-5)  # fmt: skip
+    np.testing.assert_array_equal(in_view[:, 9:], poses[:, 9:])
+
+
+class _Base:
+    """The parts of a PoseDataset the wrapper reads: 6 poses of 3 units."""
+
+    def __init__(self):
+        self.poses = torch.arange(6 * 25, dtype=torch.float32).reshape(6, 25) / 100
+        self.unit = torch.tensor([0, 0, 1, 1, 2, 2])
+        self.bps = torch.arange(3, dtype=torch.float32)[:, None].repeat(1, 4096)
+        self.object_ids = np.array(["a", "b", "c"])
+
+    def __len__(self):
+        return 6
+
+
+def test_the_partial_view_dataset_swaps_condition_and_frame_for_its_share():
+    T = np.tile(np.eye(4), (3, 2, 1, 1))
+    T[:, :, :3, 3] = (0.01, -0.02, 0.0)
+    views = PartialViews(
+        bps=np.full((3, 2, 4096), 7.0, np.float32),
+        T=T,
+        valid=np.array([[1, 1], [1, 1], [0, 0]], bool),
+    )
+    base = _Base()
+    none = PartialViewDataset(base, views, 0.0)
+    assert none.num_partial == 0
+    np.testing.assert_array_equal(none.get_batch([0, 3])["bps"][:, 0], [0.0, 1.0])
+    full = PartialViewDataset(base, views, 1.0, seed=1)
+    assert full.num_partial == 4  # unit 2 has no valid view: it keeps the full cloud
+    batch = full.get_batch(list(range(6)))
+    np.testing.assert_array_equal(batch["bps"][:, 0], [7, 7, 7, 7, 2, 2])
+    moved = batch["pose"][:4, :3] - base.poses[:4, :3]
+    np.testing.assert_allclose(moved, np.tile([-0.01, 0.02, 0.0], (4, 1)), atol=1e-6)
+    np.testing.assert_array_equal(batch["pose"][4:], base.poses[4:])
+    again = PartialViewDataset(base, views, 0.5, seed=3)
+    assert torch.equal(again.view, PartialViewDataset(base, views, 0.5, seed=3).view)
