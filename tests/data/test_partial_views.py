@@ -94,3 +94,49 @@ def test_the_partial_view_dataset_swaps_condition_and_frame_for_its_share():
     np.testing.assert_array_equal(batch["pose"][4:], base.poses[4:])
     again = PartialViewDataset(base, views, 0.5, seed=3)
     assert torch.equal(again.view, PartialViewDataset(base, views, 0.5, seed=3).view)
+
+
+@pytest.fixture(scope="module")
+def tiny_store(menagerie_root, tmp_path_factory):
+    from dexnoma.data.pipeline import GenerateConfig
+    from dexnoma.data.runner import generate
+
+    out = tmp_path_factory.mktemp("views") / "store"
+    config = GenerateConfig(directions=2, poses_per_unit=4, iterations=5, seed=1)
+    generate("procedural:2", out, config, workers=1, show_progress=False)
+    return out
+
+
+def _arrays(folder):
+    out = {}
+    for path in sorted(folder.glob("views_*.npz")):
+        with np.load(path) as z:
+            out[path.name] = {k: z[k] for k in z.files}
+    return out
+
+
+def test_views_resume_equals_uninterrupted_and_load(tiny_store, tmp_path):
+    from dexnoma.data.partial_views import build_partial_views
+    from dexnoma.data.store import read_table
+    from dexnoma.errors import ConfigError
+
+    config = PartialViewsConfig(views=2, splits=("train", "val", "test"), chunk=1)
+    whole = build_partial_views(tiny_store, tmp_path / "a", config)
+    assert whole["chunks"] == whole["chunks_total"] == 2 and whole["objects"] == 2
+    first = build_partial_views(tiny_store, tmp_path / "b", config, max_chunks=1)
+    assert first["chunks"] == 1
+    rest = build_partial_views(tiny_store, tmp_path / "b", config)
+    assert rest["new_chunks"] == 1 and rest["chunks"] == 2
+    a, b = _arrays(tmp_path / "a"), _arrays(tmp_path / "b")
+    assert a.keys() == b.keys()
+    for name in a:
+        for key in a[name]:
+            np.testing.assert_array_equal(a[name][key], b[name][key])
+    units = read_table(tiny_store, "units")
+    views = PartialViews.load(tmp_path / "a", len(units["split"]))
+    assert views.bps.shape == (len(units["split"]), 2, 4096) and views.valid.any()
+    # each unit's views differ from its full-cloud BPS (the far side is missing)
+    u, v = np.argwhere(views.valid)[0]
+    assert np.abs(views.bps[u, v] - units["bps"][u]).mean() > 1e-3
+    with pytest.raises(ConfigError, match="other settings"):
+        build_partial_views(tiny_store, tmp_path / "a", PartialViewsConfig(views=1, chunk=1))

@@ -16,6 +16,12 @@ per-candidate labels ``feasible``, ``reason``, ``score``), ``plan.json`` (the ex
 joint trajectory, ``docs/deploy.md``; ``plan_NN.json`` per push when multi-step),
 ``chosen.png`` and, with ``--video``, ``execution.mp4``.
 
+Instead of MESH, ``--depth DEPTH --intrinsics K --camera-pose T_base_cam [--mask M]`` or
+``--cloud CLOUD`` (``cli/perception_input.py``, ``docs/perception.md``): the object is
+segmented from the table and reconstructed, placed where the camera sees it, sampled from
+the seen points' BPS and planned on the reconstruction (``reconstruction.obj`` and
+``seen_points.npz`` in DIR, ``config.json`` ``perception``).
+
 ``--reality gap`` (single pushes): sampling, planning and ranking see a perceived copy of
 the mesh (``objects/perceive.py``) and the push executes on the true mesh, displaced by a
 placement error (±1 cm, ±5°) and in perturbed physics (``sim/reality.py``), all drawn from
@@ -200,7 +206,8 @@ def run(args) -> int:
 
         ctx.cache["cloud"] = to_point_cloud(perceived.cloud_obj, ctx.cloud_points, seed=0)
     mesh_name = str(out / "reconstruction.obj") if perceived is not None else str(args.mesh)
-    source = PoseSource(mesh_name, args.scale, "allegro", tuple(ctx.hand().joint_names))
+    mesh_scale = 1.0 if perceived is not None else args.scale  # a reconstruction is in m
+    source = PoseSource(mesh_name, mesh_scale, "allegro", tuple(ctx.hand().joint_names))
     job = PushJob(seen, seen_parts, config, placement)
     if method.prob:  # Eq. 3's best re-scored over the ranker's own sampled worlds
         from dexnoma.eval.config import hash_seed
