@@ -130,3 +130,22 @@ def test_pcd_files_are_read(tmp_path, kind):
         rec["x"], rec["y"], rec["z"], rec["rgb"] = xyz[:, 0], xyz[:, 1], xyz[:, 2], rgb
         (tmp_path / "c.pcd").write_bytes(head.encode() + rec.tobytes())
     np.testing.assert_allclose(read_pcd(str(tmp_path / "c.pcd")), xyz, rtol=1e-6)
+
+
+def test_push_under_the_gap_with_a_simulated_camera(tmp_path, capsys, menagerie_root):
+    """``MESH --reality gap --perception depth``: the camera looks at the true object where
+    it truly stands; the plan is made on its reconstruction, executed on the true mesh."""
+    box = trimesh.creation.box((0.08, 0.06, 0.11))
+    box.apply_translation((0.0, 0.0, 0.055))
+    box.export(tmp_path / "box.obj")
+    rc, io = _push([str(tmp_path / "box.obj"), "--reality", "gap", "--perception", "depth"],
+                   tmp_path, capsys)  # fmt: skip
+    assert rc == 0, io.err
+    config = json.loads((tmp_path / "r" / "config.json").read_text())
+    true = config["reality_draw"]["placement"]
+    seen = config["perception"]["perceived"]["placement"]
+    assert config["placement"] == seen and seen != true
+    assert abs(seen["x"] - true["x"]) < 0.02 and abs(seen["y"] - true["y"]) < 0.02
+    assert (tmp_path / "r" / "reconstruction.obj").is_file()
+    rc, io = _push([str(tmp_path / "box.obj"), "--perception", "depth"], tmp_path, capsys)
+    assert rc == 2 and "part of the gap" in io.err

@@ -88,6 +88,13 @@ def register(subparsers: Any) -> None:
         "wide: a wider physics gap than the rankers assume",
     )
     p.add_argument(
+        "--perception",
+        default="mesh",
+        choices=("mesh", "depth"),
+        help="with --reality gap: plan on the perturbed mesh (default) or on a simulated "
+        "depth camera's reconstruction of the true object, where the camera sees it",
+    )
+    p.add_argument(
         "--open-loop",
         action="store_true",
         help="the paper's single push, replayed blind (default: closed loop: the feedback "
@@ -152,6 +159,13 @@ def run(args) -> int:
 
     method = get_method(args.method)
     perception_input.check_inputs(args)
+    if args.perception == "depth" and args.reality == "nominal":
+        raise ConfigError("--perception depth is part of the gap; add --reality gap")
+    if args.perception == "depth" and not args.open_loop:
+        raise ConfigError(
+            "--perception depth runs the single push (add --open-loop): the tracker does "
+            "not yet follow the reconstruction's frame"
+        )
     if args.n < 1:
         raise ConfigError(f"--n must be at least 1, got {args.n}")
     u = np.asarray(push_direction(args.direction))
@@ -188,7 +202,18 @@ def run(args) -> int:
         mesh, T_obj_input = load_object(args.mesh, scale=args.scale)
     parts = list(convex_decomposition(mesh).parts)
     seen, seen_parts = mesh, parts
-    if gap.enabled:
+    drawn = None  # the gap's true placement and world, drawn before a camera looks
+    if gap.enabled and args.perception == "depth":  # the camera sees where it truly stands
+        from dexnoma.perception.pipeline import SimulatedCamera
+
+        drawn = _gap_world(gap, mesh, parts, config, placement, args.seed)
+        perceived = SimulatedCamera().perceive(mesh, drawn[0], seed=args.seed)
+        perception_doc = {"simulated_camera": SimulatedCamera().to_dict(),
+                          "perceived": perceived.summary()}  # fmt: skip
+        perception_input.write_perception(out, perceived)
+        seen, placement = perceived.mesh, perceived.placement
+        seen_parts = list(convex_decomposition(seen).parts)
+    elif gap.enabled:
         from dexnoma.objects.perceive import perceived_mesh
 
         seen = perceived_mesh(mesh, gap.perception, seed=args.seed)
@@ -205,8 +230,9 @@ def run(args) -> int:
         from dexnoma.objects.pointcloud import to_point_cloud
 
         ctx.cache["cloud"] = to_point_cloud(perceived.cloud_obj, ctx.cloud_points, seed=0)
-    mesh_name = str(out / "reconstruction.obj") if perceived is not None else str(args.mesh)
-    mesh_scale = 1.0 if perceived is not None else args.scale  # a reconstruction is in m
+    camera_only = perceived is not None and args.mesh is None  # no true mesh at all
+    mesh_name = str(out / "reconstruction.obj") if camera_only else str(args.mesh)
+    mesh_scale = 1.0 if camera_only else args.scale  # a reconstruction is in m
     source = PoseSource(mesh_name, mesh_scale, "allegro", tuple(ctx.hand().joint_names))
     job = PushJob(seen, seen_parts, config, placement)
     if method.prob:  # Eq. 3's best re-scored over the ranker's own sampled worlds
@@ -238,7 +264,7 @@ def run(args) -> int:
     }
     actual, world = placement, job
     if gap.enabled:
-        actual, world = _gap_world(gap, mesh, parts, config, placement, args.seed)
+        actual, world = drawn or _gap_world(gap, mesh, parts, config, placement, args.seed)
         doc["reality_draw"] = {"placement": actual.to_dict(), "physics": world.draw.to_dict()}
     if args.goal is not None:
         goal = np.array(_xy(args.goal, "--goal"))
