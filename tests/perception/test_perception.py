@@ -215,3 +215,26 @@ def test_the_object_frame_is_where_the_reconstruction_stands(box):
     seen = perceive_points(points)
     np.testing.assert_allclose([seen.placement.x, seen.placement.y], [0.02, 0.01], atol=2e-3)
     np.testing.assert_allclose(seen.mesh.extents, [0.07, 0.05, 0.10], atol=4e-3)
+
+
+def test_parts_cut_apart_join_the_object_and_a_neighbour_does_not():
+    """A cube and a thin bar 2 cm from it (a handle the edge dropout cut off) are one
+    object; a second cube 12 cm away is not."""
+    rng = np.random.default_rng(6)
+    table = np.column_stack([rng.uniform(-0.25, 0.25, (30000, 2)), np.zeros(30000)])
+
+    def block(extents, centre, n):
+        mesh = trimesh.creation.box(extents)
+        mesh.apply_translation(centre)
+        pts, _ = trimesh.sample.sample_surface(mesh, n, seed=int(rng.integers(100)))
+        return pts[pts[:, 2] > 0.003]
+
+    cube = block((0.05, 0.05, 0.05), (0.0, 0.0, 0.025), 3000)
+    bar = block((0.06, 0.01, 0.01), (0.075, 0.0, 0.005), 600)  # 2 cm gap to the cube
+    other = block((0.04, 0.04, 0.04), (-0.15, 0.0, 0.02), 2000)
+    points = np.vstack([table, cube, bar, other])
+    seg = segment_object(points)
+    above = SegmentConfig().min_height  # what stands lower is table
+    expected = (cube[:, 2] > above).sum() + (bar[:, 2] > above).sum()
+    assert abs(len(seg.points) - expected) <= 3  # points at the threshold, the plane fitted
+    assert seg.points[:, 0].max() > 0.1 and seg.points[:, 0].min() > -0.03

@@ -99,6 +99,7 @@ def register(subparsers: Any) -> None:
     w.add_argument("--seed", type=int, default=0)
     w.add_argument("--splits", default="train,val", help="splits covered (train,val)")
     w.add_argument("--max-chunks", type=int, default=None, help="write at most N chunks")
+    w.add_argument("--part", default="0/1", help="I/N: this process's share of the chunks")
     w.add_argument("--json", action="store_true")
     w.set_defaults(func=_views)
     u = sub.add_parser("unpack", help="a dataset (config.json, data.zarr) from packs")
@@ -216,11 +217,20 @@ def _pack(args) -> int:
 
 def _views(args) -> int:
     from dexnoma.data.partial_views import PartialViewsConfig, build_partial_views
+    from dexnoma.errors import ConfigError
 
     config = PartialViewsConfig(
         views=args.views, seed=args.seed, splits=tuple(args.splits.split(","))
     )
-    summary = build_partial_views(args.dataset, args.out, config, max_chunks=args.max_chunks)
+    try:
+        part = tuple(int(v) for v in args.part.split("/"))
+    except ValueError:
+        part = ()
+    if len(part) != 2:
+        raise ConfigError(f"--part {args.part!r}: use I/N, like 0/2")
+    summary = build_partial_views(
+        args.dataset, args.out, config, max_chunks=args.max_chunks, part=part
+    )
     if args.json:
         print_json(summary)
     else:

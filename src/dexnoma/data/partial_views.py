@@ -124,9 +124,18 @@ def _chunk_path(out: Path, k: int) -> Path:
 
 
 def build_partial_views(
-    dataset, out, config: PartialViewsConfig | None = None, max_chunks: int | None = None
+    dataset,
+    out,
+    config: PartialViewsConfig | None = None,
+    max_chunks: int | None = None,
+    part: tuple[int, int] = (0, 1),
 ) -> dict:
-    """Write the views of ``dataset``'s objects (module docstring); returns a summary."""
+    """Write the views of ``dataset``'s objects (module docstring); returns a summary.
+    ``part (i, n)``: only the chunks ``k`` with ``k % n == i`` (n processes or machines
+    share the work; every chunk is the same whichever makes it)."""
+    i_part, n_parts = part
+    if not 0 <= i_part < n_parts:
+        raise ConfigError(f"--part {i_part}/{n_parts}: use I/N with 0 <= I < N")
     from dexnoma.atomic import atomic_savez, atomic_write_text
     from dexnoma.data.store import read_table
     from dexnoma.eval.config import hash_seed
@@ -149,7 +158,7 @@ def build_partial_views(
     chunks = [keys[i : i + config.chunk] for i in range(0, len(keys), config.chunk)]
     t0, made, failed = time.perf_counter(), 0, 0
     for k, chunk in enumerate(chunks):
-        if _chunk_path(out, k).is_file():
+        if k % n_parts != i_part or _chunk_path(out, k).is_file():
             continue
         if max_chunks is not None and made >= max_chunks:
             break

@@ -8,8 +8,10 @@ The table is the dominant plane: RANSAC (scikit-learn's ``RANSACRegressor`` fitt
 ``z = αx + βy + γ``, seeded) finds it among the points within ``max_tilt_deg`` of
 horizontal, which a cloud in the robot's or the table's frame is. The object is what
 stands ``min_height`` to ``max_height`` above it, clustered by DBSCAN (scikit-learn,
-``eps`` neighbourhood); the cluster nearest the workspace centre ``(0, 0)`` among those
-with at least ``min_cluster`` points wins. With a mask (``object_mask``), the masked points
+``eps`` neighbourhood); the largest cluster (of at least ``min_cluster`` points) whose
+centre lies within ``reach`` of the workspace centre is the object, and every other
+cluster within ``merge_gap`` of it joins it (a thin handle, an eyeglass temple or a bulb's
+base that the dropout at depth edges cut off). With a mask (``object_mask``), the masked points
 above the plane are the object and the others give the plane. Each failure is a
 ``PerceptionError`` that says what to fix.
 """
@@ -31,15 +33,20 @@ class PerceptionError(DexnomaError):
 class SegmentConfig:
     """``plane_threshold`` (m): RANSAC inlier distance; ``min_height`` / ``max_height``
     (m): the object's points' height band above the plane; ``eps`` (m), ``min_samples``:
-    DBSCAN; ``min_cluster``: fewest points an object has; ``min_size`` / ``max_size`` (m):
+    DBSCAN; ``merge_gap`` (m): clusters this close to the object are part of it (thin
+    parts that the depth edges cut apart); ``reach`` (m): the object's cluster is sought
+    among those whose centre is within ±``reach`` of the workspace centre in x and y;
+    ``min_cluster``: fewest points an object has; ``min_size`` / ``max_size`` (m):
     the object's largest extent; ``max_tilt_deg``: the steepest table accepted;
-    ``max_points``: the cloud is voxel-thinned to about this many before RANSAC."""
+    ``max_points``: the cloud is thinned at random to this many before RANSAC."""
 
     plane_threshold: float = 0.005
-    min_height: float = 0.006
+    min_height: float = 0.004
     max_height: float = 0.6
     eps: float = 0.012
     min_samples: int = 8
+    merge_gap: float = 0.04
+    reach: float = 0.35
     min_cluster: int = 50
     min_size: float = 0.015
     max_size: float = 0.5
@@ -142,8 +149,26 @@ def _clusters(points: np.ndarray, config: SegmentConfig) -> list[np.ndarray]:
     from sklearn.cluster import DBSCAN
 
     labels = DBSCAN(eps=config.eps, min_samples=config.min_samples).fit_predict(points)
-    found = [np.flatnonzero(labels == k) for k in range(labels.max() + 1)]
-    return [idx for idx in found if len(idx) >= config.min_cluster]
+    return [np.flatnonzero(labels == k) for k in range(labels.max() + 1)]
+
+
+def _grow(points: np.ndarray, clusters: list[np.ndarray], seed: int, gap: float) -> np.ndarray:
+    """The indices of cluster ``seed`` and of every cluster within ``gap`` of the growing
+    union (single linkage over clusters)."""
+    from scipy.spatial import cKDTree
+
+    members, todo = [clusters[seed]], [k for k in range(len(clusters)) if k != seed]
+    grew = True
+    while grew and todo:
+        tree = cKDTree(points[np.concatenate(members)])
+        grew = False
+        for k in list(todo):
+            dist, _ = tree.query(points[clusters[k]], k=1, distance_upper_bound=gap)
+            if np.isfinite(dist).any():
+                members.append(clusters[k])
+                todo.remove(k)
+                grew = True
+    return np.concatenate(members)
 
 
 def segment_object(
@@ -173,14 +198,17 @@ def segment_object(
     else:
         candidates = points[above]
         clusters = _clusters(candidates, config) if len(candidates) else []
-        if not clusters:
+        big = [k for k, idx in enumerate(clusters) if len(idx) >= config.min_cluster]
+        if not big:
             raise PerceptionError(
                 f"no object above the table ({len(candidates)} points stand "
                 f"{config.min_height * 1e3:.0f} mm or more above the plane, none in a "
                 f"cluster of {config.min_cluster}); is the object in view?"
             )
-        centres = [np.linalg.norm(candidates[idx, :2].mean(axis=0)) for idx in clusters]
-        chosen = candidates[clusters[int(np.argmin(centres))]]
+        centres = [candidates[clusters[k], :2].mean(axis=0) for k in big]
+        inside = [k for k, c in zip(big, centres, strict=True) if np.abs(c).max() <= config.reach]
+        seed_cluster = max(inside or big, key=lambda k: len(clusters[k]))
+        chosen = candidates[_grow(candidates, clusters, seed_cluster, config.merge_gap)]
     T = _table_frame(normal, offset, chosen[:, :2].mean(axis=0))
     local = (chosen - T[:3, 3]) @ T[:3, :3]
     size = float(np.ptp(local, axis=0).max())
