@@ -140,3 +140,27 @@ def test_views_resume_equals_uninterrupted_and_load(tiny_store, tmp_path):
     assert np.abs(views.bps[u, v] - units["bps"][u]).mean() > 1e-3
     with pytest.raises(ConfigError, match="other settings"):
         build_partial_views(tiny_store, tmp_path / "a", PartialViewsConfig(views=1, chunk=1))
+
+
+def test_train_on_partial_views_records_them_and_resumes_only_alike(tiny_store, tmp_path, capsys):
+    import json
+
+    from dexnoma.cli import main
+    from dexnoma.data.partial_views import build_partial_views
+
+    views = tmp_path / "views"
+    build_partial_views(tiny_store, views, PartialViewsConfig(views=2, splits=("train",)))
+    run = tmp_path / "run"
+    args = ["train", "--data", str(tiny_store), "--preset", "compact", "--epochs", "1",
+            "--partial-views", str(views), "--no-tensorboard",
+            "--out", str(run), "--json"]  # fmt: skip
+    assert main(args) == 0
+    doc = json.loads((run / "config.json").read_text())
+    assert doc["config"]["train"]["partial_fraction"] == 0.5
+    assert doc["data"]["partial_views"]["views"] == 2
+    assert doc["data"]["partial_views"]["poses_on_a_view"] > 0
+    capsys.readouterr()
+    assert main([*args[:-3], "--partial-fraction", "0.9", "--out", str(run)]) == 2
+    assert "partial_fraction" in capsys.readouterr().err
+    assert main(["train", "--data", str(tiny_store), "--partial-fraction", "0.3",
+                 "--out", str(tmp_path / "x")]) == 2  # fmt: skip
