@@ -123,7 +123,8 @@ class ProtocolConfig:
             if closed:
                 raise ConfigError(
                     f"--perception depth runs open-loop rows only (not {','.join(closed)}): "
-                    "the tracker does not yet follow the reconstruction's frame"
+                    "the tracker does not yet follow the reconstruction's frame; add "
+                    "--perception mesh"
                 )
 
     def resume_key(self) -> dict:
