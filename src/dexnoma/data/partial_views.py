@@ -153,8 +153,10 @@ def build_partial_views(
     atomic_write_text(cfg_path, json.dumps(config.to_dict(), indent=1))
     units = read_table(dataset, "units")
     rows = np.flatnonzero(np.isin(units["split"], config.splits) & (units["error"] == ""))
-    keys = sorted({(str(units["path"][r]), float(units["scale"][r])) for r in rows})
-    _ensure_objects(Path(dataset), [k[0] for k in keys])
+    # by object id (not path: the same views wherever the dataset and the meshes lie)
+    keys = sorted({(str(units["object_id"][r]), str(units["path"][r]), float(units["scale"][r]))
+                   for r in rows})  # fmt: skip
+    _ensure_objects(Path(dataset), [k[1] for k in keys])
     chunks = [keys[i : i + config.chunk] for i in range(0, len(keys), config.chunk)]
     t0, made, failed = time.perf_counter(), 0, 0
     for k, chunk in enumerate(chunks):
@@ -163,9 +165,9 @@ def build_partial_views(
         if max_chunks is not None and made >= max_chunks:
             break
         unit_idx, view_idx, bps, T = [], [], [], []
-        for path, scale in chunk:
+        for object_id, path, scale in chunk:
             mesh, _ = load_object(path, scale=scale)
-            views = object_views(mesh, config, hash_seed("partial", config.seed, path, scale))
+            views = object_views(mesh, config, hash_seed("partial", config.seed, object_id, scale))
             failed += sum(v is None for v in views)
             mine = rows[(units["path"][rows] == path) & (units["scale"][rows] == scale)]
             for r in mine:
