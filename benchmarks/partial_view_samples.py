@@ -60,16 +60,6 @@ def random_rig(rng: np.random.Generator):
     )
 
 
-def poses_to_frame(poses: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """Hand poses ``(n, 25)`` in frame b → frame a, ``T = T_a_b``."""
-    R, p = T[:3, :3], T[:3, 3]
-    out = np.array(poses, dtype=np.float64, copy=True)
-    out[:, 0:3] = out[:, 0:3] @ R.T + p
-    out[:, 3:6] = out[:, 3:6] @ R.T
-    out[:, 6:9] = out[:, 6:9] @ R.T
-    return out
-
-
 def bootstrap_ratio(a: np.ndarray, b: np.ndarray, reps: int = 4000) -> tuple[float, float]:
     rng = np.random.default_rng(0)
     idx = rng.integers(0, len(a), (reps, len(a)))
@@ -87,6 +77,7 @@ def main() -> None:
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
     from dexnoma.baselines.methods import MethodContext, model_candidates
+    from dexnoma.data.partial_views import poses_into_view
     from dexnoma.data.pipeline import canonical_object
     from dexnoma.objects.pointcloud import to_point_cloud
     from dexnoma.perception.pipeline import CameraPerception, SimulatedCamera
@@ -106,15 +97,16 @@ def main() -> None:
         here = ObjectPlacement(0.0, 0.0, 0.0)
         seen = camera.perceive(mesh, here, seed=k)
         full = MethodContext(mesh, model_path=args.model, parts=parts, cache=dict(shared))
-        shared.update({key: full.cache[key] for key in ("model", "hand") if key in full.cache})
-        part = MethodContext(seen.mesh, model_path=args.model, parts=[seen.mesh]
-                             if args.reconstruction == "hull" else None, cache=dict(shared))  # fmt: skip
-        part.cache["cloud"] = to_point_cloud(seen.cloud_obj, 4096, seed=0)
         poses_full = model_candidates(full, u, args.samples, seed=k)
-        shared.update({key: full.cache[key] for key in ("model", "hand")})
+        shared.update({key: full.cache[key] for key in ("model", "hand")})  # loaded once
+        seen_parts = [seen.mesh] if args.reconstruction == "hull" else None  # a hull is convex
+        part = MethodContext(seen.mesh, model_path=args.model, parts=seen_parts, cache=dict(shared))
+        part.cache["cloud"] = to_point_cloud(seen.cloud_obj, 4096, seed=0)
         u_seen = seen.placement.direction_to_object(u)
-        poses_part = poses_to_frame(model_candidates(part, u_seen, args.samples, seed=k),
-                                    seen.T_world_obj)  # fmt: skip
+        # the reconstruction's frame → the true object's (it stands at the origin)
+        sampled = model_candidates(part, u_seen, args.samples, seed=k)
+        T_view_true = np.linalg.inv(seen.T_world_obj)[None].repeat(len(sampled), axis=0)
+        poses_part = poses_into_view(sampled, T_view_true)
         sim = ObjectSim.from_mesh(mesh, parts, ValidateConfig())
         ok_full = validate(sim, poses_full, u, "push", workers=args.workers).summary()
         ok_part = validate(sim, poses_part, u, "push", workers=args.workers).summary()

@@ -88,8 +88,7 @@ def read_pcd(path: str) -> np.ndarray:
     from dexnoma.perception.segment import PerceptionError
 
     raw = Path(path).read_bytes()
-    header, fields, sizes, types, counts, points, kind = {}, [], [], [], [], 0, None
-    offset = 0
+    header, kind, offset = {}, None, 0
     for line in raw.split(b"\n"):
         offset += len(line) + 1
         words = line.decode("ascii", "replace").strip().split()

@@ -206,10 +206,10 @@ def run(args) -> int:
     if gap.enabled and args.perception == "depth":  # the camera sees where it truly stands
         from dexnoma.perception.pipeline import SimulatedCamera
 
+        camera = SimulatedCamera()
         drawn = _gap_world(gap, mesh, parts, config, placement, args.seed)
-        perceived = SimulatedCamera().perceive(mesh, drawn[0], seed=args.seed)
-        perception_doc = {"simulated_camera": SimulatedCamera().to_dict(),
-                          "perceived": perceived.summary()}  # fmt: skip
+        perceived = camera.perceive(mesh, drawn[0], seed=args.seed)
+        perception_doc = {"simulated_camera": camera.to_dict(), "perceived": perceived.summary()}
         perception_input.write_perception(out, perceived)
         seen, placement = perceived.mesh, perceived.placement
         seen_parts = list(convex_decomposition(seen).parts)

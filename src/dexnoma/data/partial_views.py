@@ -26,7 +26,6 @@ re-run skips the finished chunks.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -55,13 +54,6 @@ class PartialViewsConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def _rot_z(angle: float) -> np.ndarray:
-    T = np.eye(4)
-    c, s = math.cos(angle), math.sin(angle)
-    T[:2, :2] = [[c, -s], [s, c]]
-    return T
 
 
 def object_views(mesh, config: PartialViewsConfig, seed: int) -> list:
@@ -98,11 +90,12 @@ def unit_view(cloud_view: np.ndarray, T_obj_view: np.ndarray, angle: float):
     """``(bps (4096,), T_canon_view (4, 4))`` of one view for the unit of direction
     ``angle``: the BPS of the seen points in the view's canonical frame (rotated by
     −angle, as ``sample_for_cloud`` does) and that frame in the unit's canonical frame."""
+    from dexnoma.data.pipeline import rotate_about_z
     from dexnoma.generative.sampling import cloud_to_canonical
     from dexnoma.objects.bps import bps_encode
 
     bps = bps_encode(cloud_to_canonical(cloud_view, angle))
-    return bps, _rot_z(-angle) @ T_obj_view @ _rot_z(angle)
+    return bps, rotate_about_z(-angle) @ T_obj_view @ rotate_about_z(angle)
 
 
 def _ensure_objects(dataset: Path, paths: list[str]) -> None:

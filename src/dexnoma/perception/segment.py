@@ -95,6 +95,11 @@ def _thin(points: np.ndarray, max_points: int, rng: np.random.Generator) -> np.n
     return points[rng.choice(len(points), max_points, replace=False)]
 
 
+def tilt_deg(normal: np.ndarray) -> float:
+    """The angle (degrees) between a plane's unit ``normal`` and the world's z."""
+    return float(np.degrees(np.arccos(np.clip(normal[2], -1.0, 1.0))))
+
+
 def fit_table_plane(points, config: SegmentConfig, seed: int = 0):
     """``(normal (3,), offset, inliers)`` of the dominant near-horizontal plane."""
     from sklearn.linear_model import LinearRegression, RANSACRegressor
@@ -121,7 +126,7 @@ def fit_table_plane(points, config: SegmentConfig, seed: int = 0):
     scale = np.linalg.norm(normal)
     normal, offset = normal / scale, -gamma / scale
     inliers = int(ransac.inlier_mask_.sum())
-    tilt = float(np.degrees(np.arccos(np.clip(normal[2], -1, 1))))
+    tilt = tilt_deg(normal)
     if inliers < 0.15 * len(sample) or tilt > config.max_tilt_deg:
         raise PerceptionError(
             f"no table plane found (best plane: {inliers} of {len(sample)} points, tilted "
@@ -185,7 +190,6 @@ def segment_object(
     else:
         plane_points = points
     normal, offset, inliers = fit_table_plane(plane_points, config, seed)
-    tilt = float(np.degrees(np.arccos(np.clip(normal[2], -1, 1))))
     h = points @ normal + offset
     above = (h > config.min_height) & (h < config.max_height)
     if object_mask is not None:
@@ -222,4 +226,4 @@ def segment_object(
             f"the object is {size:.2f} m across: too big (at most {config.max_size} m); "
             "crop the cloud to the object's surroundings or give a --mask"
         )
-    return Segmentation(chosen, normal, float(offset), inliers, tilt, T)
+    return Segmentation(chosen, normal, float(offset), inliers, tilt_deg(normal), T)
